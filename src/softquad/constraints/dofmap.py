@@ -23,7 +23,7 @@ from softquad.errors import SceneError
 
 @dataclass(frozen=True)
 class SlaveRelation:
-    """Nodes `slaves` (k,) follow  x_s = sum_l weights[s, l] x_{masters[s, l]}  (all 3 components)."""
+    """Nodes `slaves` (k,) follow  x_s = sum_l weights[s, l] x_{masters[s, l]}  (x, y and z)."""
 
     slaves: np.ndarray
     masters: np.ndarray  # (k, L)

@@ -107,7 +107,8 @@ def cavity_surface(name: str, triangles: np.ndarray, rest_points: np.ndarray) ->
     if abs(v0) <= 1e-9 * scale:
         raise MeshError(
             f"cavity surface {name!r} encloses no volume ({v0:.3e} m^3): it is open, flat or "
-            "its triangles are inconsistently oriented; check it with softquad.mesh.check_closed_surface"
+            "its triangles are inconsistently oriented; check it with "
+            "softquad.mesh.check_closed_surface"
         )
     if v0 < 0:
         # Reverse the winding: swap corners 1 and 2 (and for tri6 the mid nodes of edges
