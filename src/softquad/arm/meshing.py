@@ -1,0 +1,579 @@
+"""Tetrahedral meshes of one PMSQ arm with gmsh (OCC kernel), paper sec. II-C.
+
+One OCC model is built for every call: the outer box minus the four cavity boxes, fragmented
+with the spine plate so that actuator and spine share a conforming interface. It is meshed once
+(linear tets; 10-node tets are made by `softquad.mesh.to_tet10`, exact here because every face
+is planar) and split into
+
+- ``conforming=False`` (default): two TetMeshes, ``actuator`` and ``spine``, each with its own
+  node numbering. Their interface nodes coincide in space (the meshes match node for node), so
+  the coupling may be a tie/merge or SOFA-style bilateral constraints; ``body`` is None.
+- ``conforming=True``: one TetMesh ``body`` with regions "actuator" (id 1) and "spine" (id 2)
+  sharing the interface nodes; ``actuator`` and ``spine`` are None.
+
+Cavity walls (surfaces "cavity_1".."cavity_4") are faces of the actuator tets, each a closed
+surface oriented with its normals pointing OUT of the air volume (into the silicone), so the
+enclosed volume ``sum(x0 . (x1 x x2)) / 6`` is positive. Every other named surface ("base",
+"spine_interface", "actuator_interface", ...) is oriented outward from the body it belongs to.
+Cavity numbering and positions: see `softquad.arm.geometry` (cavity 1 at (+y, +z), 2 at (-y, +z),
+3 at (+y, -z), 4 at (-y, -z)).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from softquad.arm.geometry import CAVITY_IDS, ArmGeometry
+from softquad.errors import MeshError
+from softquad.mesh.quadratic import to_tet10
+from softquad.mesh.tetmesh import TetMesh
+
+#: Paper sec. II-C: actuator tets, spine tets, cavity wall triangles (all four cavities).
+PAPER_COUNTS: Mapping[str, int] = MappingProxyType(
+    {"actuator_tets": 19466, "spine_tets": 7648, "cavity_triangles": 8056}
+)
+ACTUATOR_REGION_ID = 1
+SPINE_REGION_ID = 2
+
+
+@dataclass(frozen=True)
+class MeshSizes:
+    """Target element sizes (m): silicone bulk, cavity walls (graded to bulk), spine plate."""
+
+    bulk: float
+    cavity: float
+    spine: float
+    grading: float = 0.004  # distance (m) over which the cavity size grows to the bulk size
+
+    def __post_init__(self) -> None:
+        for name in ("bulk", "cavity", "spine", "grading"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise MeshError(f"MeshSizes.{name} must be a positive length in m, got {value!r}")
+
+
+#: Named mesh levels. "paper" is tuned to within 10 % of PAPER_COUNTS for the default geometry.
+MESH_LEVELS: Mapping[str, MeshSizes] = MappingProxyType(
+    {
+        "tiny": MeshSizes(bulk=0.030, cavity=0.030, spine=0.030),
+        "coarse": MeshSizes(bulk=0.006, cavity=0.006, spine=0.005),
+        "medium": MeshSizes(bulk=0.0045, cavity=0.003, spine=0.0022, grading=0.001),
+        "paper": MeshSizes(bulk=0.0032, cavity=0.0019, spine=0.0013, grading=0.001),
+    }
+)
+
+
+@dataclass(frozen=True)
+class ArmMeshes:
+    """The meshes of one arm (coordinates in metres).
+
+    actuator: region "actuator"; surfaces "cavity_1".."cavity_4" (closed, normals out of the air),
+        "base" (x = 0 faces), "spine_interface" (faces touching the spine); node sets "base",
+        "tip_face" (x = L). None when conforming.
+    spine: region "spine"; surfaces "base", "tip_face", "actuator_interface"; node sets "base",
+        "tip_face", "tip_centre" (the node at `tip_point`). None when conforming.
+    body: conforming mesh with regions "actuator" (1) and "spine" (2) sharing interface nodes;
+        surfaces "cavity_1".."cavity_4", "base" (both regions), "actuator_base", "spine_base",
+        "interface" (normals from spine into actuator); node sets "base", "tip_face",
+        "interface", "tip_centre". None when not conforming.
+    counts: "actuator_tets", "spine_tets", "cavity_triangles" (sum over the four cavities),
+        "cavity_<i>_triangles", "actuator_nodes", "spine_nodes", "nodes".
+    tip_point: the material point at the tip centre (L, 0, 0), m.
+    """
+
+    geometry: ArmGeometry
+    level: str
+    conforming: bool
+    order: int
+    actuator: TetMesh | None
+    spine: TetMesh | None
+    body: TetMesh | None
+    counts: Mapping[str, int] = field(default_factory=dict)
+    tip_point: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "counts", MappingProxyType(dict(self.counts)))
+        tip = np.array(
+            self.geometry.tip_point if self.tip_point is None else self.tip_point, dtype=float
+        )
+        tip.setflags(write=False)
+        object.__setattr__(self, "tip_point", tip)
+
+    def meshes(self) -> dict[str, TetMesh]:
+        """The TetMeshes present, by attribute name."""
+        out = {"actuator": self.actuator, "spine": self.spine, "body": self.body}
+        return {k: v for k, v in out.items() if v is not None}
+
+
+def resolve_level(level: str | MeshSizes) -> tuple[str, MeshSizes]:
+    """(name, sizes) of a level name or an explicit MeshSizes."""
+    if isinstance(level, MeshSizes):
+        return "custom", level
+    if level not in MESH_LEVELS:
+        raise MeshError(f"unknown mesh level {level!r}; choose one of {sorted(MESH_LEVELS)}")
+    return level, MESH_LEVELS[level]
+
+
+def mesh_arm(
+    geometry: ArmGeometry,
+    level: str | MeshSizes = "coarse",
+    conforming: bool = False,
+    order: int = 1,
+    verbose: bool = False,
+) -> ArmMeshes:
+    """Mesh one arm with gmsh. Deterministic for given inputs (fixed algorithm, seed, 1 thread).
+
+    level: "tiny" (~600 tets, elements larger than the walls: plumbing tests only),
+        "coarse" (default, ~4.5k tets), "medium" (~12k), "paper" (within 10 % of the
+        paper's 19,466 / 7,648 tets and 8,056 cavity triangles), or an explicit MeshSizes.
+    order: 1 (4-node tets) or 2 (10-node tets, straight-sided).
+    """
+    if not isinstance(geometry, ArmGeometry):
+        raise MeshError(f"geometry must be an ArmGeometry, got {type(geometry).__name__}")
+    if order not in (1, 2):
+        raise MeshError(f"order must be 1 (4-node tets) or 2 (10-node tets), got {order!r}")
+    name, sizes = resolve_level(level)
+    t0 = time.perf_counter()
+    raw = _generate(geometry, sizes, bool(conforming))
+    meshes = _assemble(geometry, raw, name, bool(conforming), order)
+    if verbose:
+        print(f"mesh_arm({name!r}): {dict(meshes.counts)} in {time.perf_counter() - t0:.2f} s")
+    return meshes
+
+
+# ============================================================================ gmsh model
+@dataclass
+class _RawMesh:
+    """What comes out of gmsh: node coords, tets per body, triangles per named surface.
+
+    Surface names: "cavity_<i>", "actuator_base", "actuator_tip", "actuator_outer",
+    "actuator_slot" (actuator faces on the spine slot), "spine_base", "spine_tip",
+    "spine_sides" (spine faces touching the actuator). In a conforming model the slot faces and
+    the spine sides are the same triangles.
+    """
+
+    points: np.ndarray
+    actuator_tets: np.ndarray
+    spine_tets: np.ndarray
+    surfaces: dict[str, np.ndarray]  # triangles, global node indices, gmsh orientation
+    tip_node: int
+
+
+def _generate(g: ArmGeometry, sizes: MeshSizes, conforming: bool) -> _RawMesh:
+    import gmsh
+
+    owns = not gmsh.isInitialized()
+    if owns:
+        gmsh.initialize(readConfigFiles=False, interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        if conforming:
+            return _in_model(gmsh, "softquad_arm", _mesh_conforming, g, sizes)
+        act = _in_model(gmsh, "softquad_actuator", _mesh_actuator_only, g, sizes)
+        spn = _in_model(gmsh, "softquad_spine", _mesh_spine_only, g, sizes)
+        return _concat(act, spn)
+    finally:
+        if owns and gmsh.isInitialized():
+            gmsh.finalize()
+
+
+def _in_model(gmsh, name, func, g, sizes) -> _RawMesh:
+    gmsh.model.add(name)
+    try:
+        _set_options(gmsh, sizes)
+        return func(gmsh, g, sizes)
+    finally:
+        gmsh.model.remove()
+
+
+def _concat(a: _RawMesh, b: _RawMesh) -> _RawMesh:
+    off = len(a.points)
+    surfaces = dict(a.surfaces)
+    for k, v in b.surfaces.items():
+        surfaces[k] = v + off
+    return _RawMesh(
+        points=np.vstack([a.points, b.points]),
+        actuator_tets=a.actuator_tets,
+        spine_tets=b.spine_tets + off,
+        surfaces=surfaces,
+        tip_node=b.tip_node + off,
+    )
+
+
+def _set_options(gmsh, sizes: MeshSizes) -> None:
+    opts = {
+        "General.Terminal": 0,
+        "General.NumThreads": 1,
+        "Mesh.Algorithm": 6,  # Frontal-Delaunay 2D
+        "Mesh.Algorithm3D": 1,  # Delaunay 3D
+        "Mesh.RandomSeed": 1,
+        "Mesh.Optimize": 1,
+        "Mesh.ElementOrder": 1,
+        "Mesh.MeshSizeFromPoints": 0,
+        "Mesh.MeshSizeFromCurvature": 0,
+        "Mesh.MeshSizeExtendFromBoundary": 0,
+        "Mesh.MeshSizeMin": 0.0,
+        "Mesh.MeshSizeMax": max(sizes.bulk, sizes.cavity, sizes.spine),
+        "Geometry.OCCBoundsUseStl": 0,
+    }
+    for key, value in opts.items():
+        gmsh.option.setNumber(key, value)
+
+
+def _add_box(occ, lo, hi) -> int:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return occ.addBox(*lo, *(hi - lo))
+
+
+def _actuator_shell(occ, g: ArmGeometry):
+    outer = _add_box(occ, *g.outer_box)
+    cavities = [(3, _add_box(occ, *g.cavity_box(i))) for i in CAVITY_IDS]
+    shell, _ = occ.cut([(3, outer)], cavities)
+    return shell
+
+
+def _mesh_conforming(gmsh, g: ArmGeometry, sizes: MeshSizes) -> _RawMesh:
+    occ = gmsh.model.occ
+    shell = _actuator_shell(occ, g)
+    spine_box = _add_box(occ, *g.spine_box)
+    tip = occ.addPoint(*g.tip_point)
+    # Fragment so that actuator and spine share the interface faces (a conforming mesh), and the
+    # tip-centre point becomes a mesh node on the spine's tip face.
+    _, out_map = occ.fragment(shell, [(3, spine_box), (0, tip)])
+    occ.synchronize()
+    spine_vols = [t for d, t in out_map[len(shell)] if d == 3]
+    all_vols = {t for _, t in gmsh.model.getEntities(3)}
+    if len(spine_vols) != 1 or len(all_vols) != 2:
+        raise MeshError(f"unexpected OCC fragment result: volumes {sorted(all_vols)}")
+    spine_vol = spine_vols[0]
+    (act_vol,) = all_vols - {spine_vol}
+    return _mesh_and_extract(gmsh, g, sizes, act_vol, spine_vol)
+
+
+def _mesh_actuator_only(gmsh, g: ArmGeometry, sizes: MeshSizes) -> _RawMesh:
+    occ = gmsh.model.occ
+    shell = _actuator_shell(occ, g)
+    body, _ = occ.cut(shell, [(3, _add_box(occ, *g.spine_box))])
+    occ.synchronize()
+    if len(body) != 1:
+        raise MeshError(f"unexpected OCC result for the actuator: {body}")
+    return _mesh_and_extract(gmsh, g, sizes, body[0][1], None)
+
+
+def _mesh_spine_only(gmsh, g: ArmGeometry, sizes: MeshSizes) -> _RawMesh:
+    occ = gmsh.model.occ
+    box = _add_box(occ, *g.spine_box)
+    tip = occ.addPoint(*g.tip_point)
+    out, _ = occ.fragment([(3, box)], [(0, tip)])
+    occ.synchronize()
+    vols = [t for d, t in gmsh.model.getEntities(3)]
+    if len(vols) != 1:
+        raise MeshError(f"unexpected OCC result for the spine: {out}")
+    return _mesh_and_extract(gmsh, g, sizes, None, vols[0])
+
+
+def _mesh_and_extract(gmsh, g, sizes, act_vol, spine_vol) -> _RawMesh:
+    surf_names = _classify_surfaces(gmsh, g, act_vol, spine_vol)
+    _size_fields(gmsh, sizes, act_vol, spine_vol, surf_names)
+    gmsh.model.mesh.generate(3)
+
+    node_tags, coords, _ = gmsh.model.mesh.getNodes()
+    node_tags = np.asarray(node_tags, dtype=np.int64)
+    index = np.full(node_tags.max() + 1, -1, dtype=np.int64)
+    index[node_tags] = np.arange(len(node_tags))
+    points = np.asarray(coords, dtype=float).reshape(-1, 3)
+
+    def elements(dim: int, tag: int | None, gmsh_type: int, nn: int) -> np.ndarray:
+        if tag is None:
+            return np.zeros((0, nn), dtype=np.int64)
+        types, _, enodes = gmsh.model.mesh.getElements(dim, tag)
+        out = [
+            np.asarray(en, dtype=np.int64).reshape(-1, nn)
+            for t, en in zip(types, enodes, strict=True)
+            if t == gmsh_type
+        ]
+        if len(out) != len(types):
+            raise MeshError(f"unexpected gmsh element types {list(types)} on entity ({dim}, {tag})")
+        return index[np.vstack(out)] if out else np.zeros((0, nn), dtype=np.int64)
+
+    surfaces: dict[str, list[np.ndarray]] = {}
+    for tag, name in surf_names.items():
+        surfaces.setdefault(name, []).append(elements(2, tag, 2, 3))
+    if "interface" in surfaces:
+        # Conforming model: the slot faces of the actuator ARE the side faces of the spine.
+        surfaces["actuator_slot"] = surfaces["spine_sides"] = surfaces.pop("interface")
+    tip_node = -1
+    if spine_vol is not None:
+        tips = [
+            t
+            for _, t in gmsh.model.getEntities(0)
+            if np.allclose(gmsh.model.getValue(0, t, []), g.tip_point, atol=1e-9)
+        ]
+        if not tips:
+            raise MeshError("tip-centre point was lost in the OCC fragment")
+        ntags, _, _ = gmsh.model.mesh.getNodes(0, tips[0])
+        tip_node = int(index[int(ntags[0])])
+    return _RawMesh(
+        points=points,
+        actuator_tets=elements(3, act_vol, 4, 4),
+        spine_tets=elements(3, spine_vol, 4, 4),
+        surfaces={k: np.vstack(v) for k, v in surfaces.items()},
+        tip_node=tip_node,
+    )
+
+
+def _classify_surfaces(gmsh, g: ArmGeometry, act_vol, spine_vol) -> dict[int, str]:
+    """Name every boundary surface entity by which volume(s) it bounds and where it lies."""
+    tol = 1e-6 * max(g.length, 1e-3)
+    cav_boxes = {i: g.cavity_box(i) for i in CAVITY_IDS}
+    slo, shi = g.spine_box
+
+    def within(blo, bhi, lo, hi) -> bool:
+        return bool(np.all(blo > lo - tol) and np.all(bhi < hi + tol))
+
+    names: dict[int, str] = {}
+    for _, s in gmsh.model.getEntities(2):
+        up, _ = gmsh.model.getAdjacencies(2, s)
+        vols = {int(v) for v in up}
+        x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(2, s)
+        blo, bhi = np.array([x0, y0, z0]), np.array([x1, y1, z1])
+        if vols == {act_vol, spine_vol}:
+            names[s] = "interface"
+            continue
+        owner = "actuator" if vols == {act_vol} else "spine" if vols == {spine_vol} else None
+        if owner is None:
+            raise MeshError(f"surface {s} bounds unexpected volumes {sorted(vols)}")
+        if x1 < tol:
+            names[s] = f"{owner}_base"
+        elif x0 > g.length - tol:
+            names[s] = f"{owner}_tip"
+        elif owner == "spine":
+            names[s] = "spine_sides"
+        elif within(blo, bhi, slo, shi):
+            names[s] = "actuator_slot"
+        else:
+            for i, (clo, chi) in cav_boxes.items():
+                if within(blo, bhi, clo, chi):
+                    names[s] = f"cavity_{i}"
+                    break
+            else:
+                names[s] = "actuator_outer"
+    if act_vol is not None:
+        for i in CAVITY_IDS:
+            n = sum(1 for v in names.values() if v == f"cavity_{i}")
+            if n != 6:
+                raise MeshError(f"cavity_{i} should have 6 faces in the OCC model, found {n}")
+    return names
+
+
+def _size_fields(gmsh, sizes: MeshSizes, act_vol, spine_vol, surf_names) -> None:
+    fld = gmsh.model.mesh.field
+    fields = []
+    if act_vol is not None:
+        bulk = fld.add("Constant")
+        fld.setNumber(bulk, "VIn", sizes.bulk)
+        fld.setNumbers(bulk, "VolumesList", [act_vol])
+        fld.setNumber(bulk, "IncludeBoundary", 1)
+        cav_surfs = [s for s, n in surf_names.items() if n.startswith("cavity_")]
+        dist = fld.add("Distance")
+        fld.setNumbers(dist, "SurfacesList", cav_surfs)
+        fld.setNumber(dist, "Sampling", 40)
+        thr = fld.add("Threshold")
+        fld.setNumber(thr, "InField", dist)
+        fld.setNumber(thr, "SizeMin", sizes.cavity)
+        fld.setNumber(thr, "SizeMax", sizes.bulk)
+        fld.setNumber(thr, "DistMin", 0.0)
+        fld.setNumber(thr, "DistMax", sizes.grading)
+        # Exact size on the cavity faces themselves (the Distance field is only sampled there).
+        walls = fld.add("Constant")
+        fld.setNumber(walls, "VIn", sizes.cavity)
+        fld.setNumbers(walls, "SurfacesList", cav_surfs)
+        fld.setNumber(walls, "IncludeBoundary", 1)
+        fields += [bulk, thr, walls]
+    if spine_vol is not None:
+        spine = fld.add("Constant")
+        fld.setNumber(spine, "VIn", sizes.spine)
+        fld.setNumbers(spine, "VolumesList", [spine_vol])
+        fld.setNumber(spine, "IncludeBoundary", 1)
+        fields.append(spine)
+    both = fld.add("Min")
+    fld.setNumbers(both, "FieldsList", fields)
+    fld.setAsBackgroundMesh(both)
+
+
+# ======================================================================== raw -> TetMesh
+_TET_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
+
+
+def _positive_tets(points: np.ndarray, tets: np.ndarray, what: str) -> np.ndarray:
+    tets = tets.copy()
+    x = points[tets]
+    d = x[:, 1:] - x[:, :1]
+    vol = np.einsum("ij,ij->i", d[:, 0], np.cross(d[:, 1], d[:, 2])) / 6.0
+    neg = vol < 0
+    tets[neg] = tets[neg][:, [0, 2, 1, 3]]
+    bad = np.flatnonzero(np.abs(vol) <= 1e-12 * np.abs(vol).max())
+    if bad.size:
+        raise MeshError(f"{what} mesh has {bad.size} degenerate tets (first: {bad[0]})")
+    return tets
+
+
+def _orient(points, tets, tri, name: str, toward_tet: bool) -> np.ndarray:
+    """Orient triangles by their adjacent tet: normal toward (True) or away from the tet.
+
+    Raises MeshError if a triangle is not a face of any of the given tets.
+    """
+    n = np.int64(len(points))
+    faces = np.sort(tets[:, _TET_FACES], axis=2)  # (m, 4, 3)
+    opposite = tets  # opposite vertex of face k is local vertex k
+    keys = (faces[..., 0] * n + faces[..., 1]) * n + faces[..., 2]
+    keys = keys.reshape(-1)
+    order = np.argsort(keys, kind="stable")
+    ks = keys[order]
+    ts = np.sort(tri, axis=1)
+    tk = (ts[:, 0] * n + ts[:, 1]) * n + ts[:, 2]
+    pos = np.clip(np.searchsorted(ks, tk), 0, len(ks) - 1)
+    found = ks[pos] == tk
+    if not np.all(found):
+        raise MeshError(
+            f"surface {name!r}: {np.count_nonzero(~found)} triangles are not faces of the "
+            "volume mesh"
+        )
+    opp = opposite.reshape(-1)[order[pos]]
+    x = points[tri]
+    normal = np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])
+    side = np.einsum("ij,ij->i", normal, points[opp] - x[:, 0])
+    flip = side < 0 if toward_tet else side > 0
+    out = tri.copy()
+    out[flip] = out[flip][:, [0, 2, 1]]
+    return out
+
+
+def check_closed_surface(tri: np.ndarray, name: str) -> None:
+    """Raise MeshError unless every directed edge of `tri` meets its reverse exactly once."""
+    tri = np.asarray(tri)[:, :3]
+    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    n = np.int64(tri.max() + 1) if tri.size else np.int64(1)
+    fwd = e[:, 0] * n + e[:, 1]
+    rev = e[:, 1] * n + e[:, 0]
+    _, cf = np.unique(fwd, return_counts=True)
+    if np.any(cf > 1):
+        raise MeshError(f"surface {name!r} is not consistently oriented (a directed edge repeats)")
+    if not np.array_equal(np.sort(fwd), np.sort(rev)):
+        raise MeshError(
+            f"surface {name!r} is not closed: some edges are not shared by exactly two triangles"
+        )
+
+
+def _sub_mesh(points, tets, keep_surfaces: dict[str, np.ndarray], node_sets, region, rid):
+    used = np.unique(tets)
+    local = np.full(len(points), -1, dtype=np.int64)
+    local[used] = np.arange(len(used))
+    surfaces = {}
+    for k, tri in keep_surfaces.items():
+        if np.any(local[tri] < 0):
+            raise MeshError(f"surface {k!r} uses nodes outside the {region} mesh")
+        surfaces[k] = local[tri]
+    sets = {k: local[v][local[v] >= 0] for k, v in node_sets.items()}
+    return TetMesh(
+        points=points[used],
+        tets=local[tets],
+        tet_regions=np.full(len(tets), rid, dtype=np.int64),
+        region_names={region: rid},
+        node_sets=sets,
+        surfaces=surfaces,
+    )
+
+
+def _assemble(g: ArmGeometry, raw: _RawMesh, level: str, conforming: bool, order: int):
+    pts = raw.points
+    act = _positive_tets(pts, raw.actuator_tets, "actuator")
+    spn = _positive_tets(pts, raw.spine_tets, "spine")
+    s = raw.surfaces
+    cav = {}
+    for i in CAVITY_IDS:
+        name = f"cavity_{i}"
+        cav[name] = _orient(pts, act, s[name], name, toward_tet=True)
+        check_closed_surface(cav[name], name)
+    act_base = _orient(pts, act, s["actuator_base"], "base", toward_tet=False)
+    spn_base = _orient(pts, spn, s["spine_base"], "base", toward_tet=False)
+    spn_tip = _orient(pts, spn, s["spine_tip"], "tip_face", toward_tet=False)
+    iface_act = _orient(pts, act, s["actuator_slot"], "spine_interface", toward_tet=False)
+    iface_spn = _orient(pts, spn, s["spine_sides"], "actuator_interface", toward_tet=False)
+    tol = 1e-9 * g.length
+    base_nodes = np.flatnonzero(pts[:, 0] <= tol)
+    tip_nodes = np.flatnonzero(pts[:, 0] >= g.length - tol)
+    sets = {"base": base_nodes, "tip_face": tip_nodes}
+
+    counts = {
+        "actuator_tets": len(act),
+        "spine_tets": len(spn),
+        "cavity_triangles": sum(len(v) for v in cav.values()),
+        **{f"{k}_triangles": len(v) for k, v in cav.items()},
+    }
+    if conforming:
+        tets = np.vstack([act, spn])
+        regions = np.concatenate(
+            [np.full(len(act), ACTUATOR_REGION_ID), np.full(len(spn), SPINE_REGION_ID)]
+        )
+        body = TetMesh(
+            points=pts,
+            tets=tets,
+            tet_regions=regions,
+            region_names={"actuator": ACTUATOR_REGION_ID, "spine": SPINE_REGION_ID},
+            node_sets={
+                **sets,
+                "interface": np.unique(iface_spn),
+                "tip_centre": np.array([raw.tip_node]),
+            },
+            surfaces={
+                **cav,
+                "base": np.vstack([act_base, spn_base]),
+                "actuator_base": act_base,
+                "spine_base": spn_base,
+                "interface": iface_spn,
+            },
+        )
+        if order == 2:
+            body = to_tet10(body)
+        actuator = spine = None
+        counts.update(nodes=body.n_nodes, actuator_nodes=len(np.unique(body.tets[regions == 1])))
+        counts["spine_nodes"] = len(np.unique(body.tets[regions == SPINE_REGION_ID]))
+    else:
+        body = None
+        actuator = _sub_mesh(
+            pts,
+            act,
+            {**cav, "base": act_base, "spine_interface": iface_act},
+            sets,
+            "actuator",
+            ACTUATOR_REGION_ID,
+        )
+        spine = _sub_mesh(
+            pts,
+            spn,
+            {"base": spn_base, "tip_face": spn_tip, "actuator_interface": iface_spn},
+            {**sets, "tip_centre": np.array([raw.tip_node])},
+            "spine",
+            SPINE_REGION_ID,
+        )
+        if order == 2:
+            actuator, spine = to_tet10(actuator), to_tet10(spine)
+        counts.update(actuator_nodes=actuator.n_nodes, spine_nodes=spine.n_nodes)
+        counts["nodes"] = actuator.n_nodes + spine.n_nodes
+    return ArmMeshes(
+        geometry=g,
+        level=level,
+        conforming=conforming,
+        order=order,
+        actuator=actuator,
+        spine=spine,
+        body=body,
+        counts=counts,
+        tip_point=g.tip_point,
+    )

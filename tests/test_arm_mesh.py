@@ -1,0 +1,276 @@
+"""Tests of the arm geometry, gmsh meshing and the mesh cache (softquad.arm)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from softquad.arm.cache import cached_arm_mesh, mesh_cache_key
+from softquad.arm.geometry import CAVITY_SIGNS, LEFT_CAVITIES, RIGHT_CAVITIES, ArmGeometry
+from softquad.arm.meshing import PAPER_COUNTS, check_closed_surface, mesh_arm
+from softquad.errors import MeshError
+
+GEOM = ArmGeometry()
+CAVITIES = [f"cavity_{i}" for i in (1, 2, 3, 4)]
+
+
+@pytest.fixture(scope="module")
+def separate():
+    return mesh_arm(GEOM, "coarse")
+
+
+@pytest.fixture(scope="module")
+def conforming():
+    return mesh_arm(GEOM, "coarse", conforming=True)
+
+
+def enclosed_volume(points: np.ndarray, tri: np.ndarray) -> float:
+    x = points[tri[:, :3]]
+    return float(np.einsum("ij,ij->i", x[:, 0], np.cross(x[:, 1], x[:, 2])).sum() / 6.0)
+
+
+def directed_edges(tri: np.ndarray) -> np.ndarray:
+    tri = tri[:, :3]
+    return np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+
+
+# ------------------------------------------------------------------------------ geometry
+def test_cavity_numbering_matches_demand_matrix():
+    # Paper eq. 5, row i = (ex, ey, ez) coefficients; pressurising cavity i pushes the tip
+    # AWAY from the cavity, i.e. toward sign(row i) in (y, z).
+    rows = {1: (1, -1, -1), 2: (1, 1, -1), 3: (1, -1, 1), 4: (1, 1, 1)}
+    for i, row in rows.items():
+        centre = GEOM.cavity_centre(i)
+        assert tuple(np.sign(centre[1:]).astype(int)) == (-row[1], -row[2])
+        assert CAVITY_SIGNS[i] == (-row[1], -row[2])
+    assert all(GEOM.cavity_centre(i)[1] < 0 for i in LEFT_CAVITIES)
+    assert all(GEOM.cavity_centre(i)[1] > 0 for i in RIGHT_CAVITIES)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("slot_wall", 0.01),  # cavities no longer fit between slot and outer wall
+        ("septum", 0.02),
+        ("cavity_end", 0.2),  # beyond the tip
+        ("cavity_start", 0.1),  # after cavity_end
+        ("spine_height", 0.03),  # taller than the actuator
+        ("outer_wall", -0.001),
+        ("tip_mass_kg", -1.0),
+        ("length", float("nan")),
+    ],
+)
+def test_invalid_geometry_names_field(field, value):
+    with pytest.raises(MeshError, match=field):
+        dataclasses.replace(GEOM, **{field: value})
+
+
+def test_millimetres_rejected():
+    with pytest.raises(ValueError, match="metres"):
+        ArmGeometry(length=110.0)
+
+
+# ------------------------------------------------------------------------------- meshes
+def test_tets_positively_oriented(separate, conforming):
+    for mesh in (separate.actuator, separate.spine, conforming.body):
+        assert mesh.tet_signed_volumes().min() > 0
+
+
+@pytest.mark.parametrize("which", ["separate", "conforming"])
+@pytest.mark.parametrize("name", CAVITIES)
+def test_cavities_closed_oriented_exact_volume(request, which, name):
+    meshes = request.getfixturevalue(which)
+    mesh = meshes.actuator if which == "separate" else meshes.body
+    tri = mesh.surfaces[name]
+    edges = directed_edges(tri)
+    # every directed edge once, and its reverse once: closed and consistently oriented
+    fwd = {tuple(e) for e in edges.tolist()}
+    assert len(fwd) == len(edges)
+    assert fwd == {(b, a) for a, b in fwd}
+    check_closed_surface(tri, name)
+    vol = enclosed_volume(mesh.points, tri)
+    assert vol == pytest.approx(GEOM.cavity_volume, rel=1e-9)
+    assert vol == pytest.approx(GEOM.cavity_length * GEOM.cavity_width * GEOM.cavity_height)
+
+
+def test_cavity_triangles_are_faces_of_actuator_tets(separate):
+    mesh = separate.actuator
+    faces = set()
+    for t in mesh.tets.tolist():
+        for f in ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)):
+            faces.add(tuple(sorted(t[k] for k in f)))
+    for name in CAVITIES:
+        assert all(tuple(sorted(tri)) in faces for tri in mesh.surfaces[name].tolist())
+
+
+@pytest.mark.parametrize("i", [1, 2, 3, 4])
+def test_cavity_centroid_quadrant(separate, i):
+    x = separate.actuator.points[separate.actuator.surfaces[f"cavity_{i}"]].reshape(-1, 3)
+    sy, sz = CAVITY_SIGNS[i]
+    expected = {1: (1, 1), 2: (-1, 1), 3: (1, -1), 4: (-1, -1)}[i]  # written out on purpose
+    assert (sy, sz) == expected
+    assert np.sign(x[:, 1].mean()) == expected[0] and np.all(np.sign(x[:, 1]) == expected[0])
+    assert np.sign(x[:, 2].mean()) == expected[1] and np.all(np.sign(x[:, 2]) == expected[1])
+
+
+def test_body_volumes(separate, conforming):
+    outer = GEOM.length * GEOM.width * GEOM.height
+    plate = GEOM.length * GEOM.spine_thickness * GEOM.spine_height
+    act_expected = outer - plate - 4 * GEOM.cavity_volume
+    assert separate.actuator.tet_signed_volumes().sum() == pytest.approx(act_expected, rel=1e-9)
+    assert separate.spine.tet_signed_volumes().sum() == pytest.approx(plate, rel=1e-9)
+    body = conforming.body
+    v = body.tet_signed_volumes()
+    assert v[body.tet_regions == body.region_id("actuator")].sum() == pytest.approx(act_expected)
+    assert v[body.tet_regions == body.region_id("spine")].sum() == pytest.approx(plate)
+    assert GEOM.actuator_volume == pytest.approx(act_expected)
+
+
+def test_named_sets(separate):
+    act, spn = separate.actuator, separate.spine
+    L = GEOM.length
+    for mesh in (act, spn):
+        assert np.allclose(mesh.points[mesh.node_sets["base"], 0], 0.0)
+        assert np.allclose(mesh.points[mesh.node_sets["tip_face"], 0], L)
+        assert np.allclose(mesh.points[mesh.surfaces["base"], 0], 0.0)
+        # base triangles point out of the body (-x)
+        x = mesh.points[mesh.surfaces["base"]]
+        assert np.all(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])[:, 0] < 0)
+    base_area = GEOM.width * GEOM.height - GEOM.spine_thickness * GEOM.spine_height
+    x = act.points[act.surfaces["base"]]
+    area = 0.5 * np.linalg.norm(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), axis=1).sum()
+    assert area == pytest.approx(base_area, rel=1e-9)
+    assert np.allclose(spn.points[spn.node_sets["tip_centre"]], separate.tip_point)
+    assert np.allclose(separate.tip_point, [L, 0.0, 0.0])
+
+
+def test_separate_interfaces_coincide(separate):
+    act, spn = separate.actuator, separate.spine
+    a = act.points[np.unique(act.surfaces["spine_interface"])]
+    s = spn.points[np.unique(spn.surfaces["actuator_interface"])]
+    lo, hi = GEOM.spine_box
+    for pts in (a, s):
+        assert np.allclose(pts.min(axis=0), lo) and np.allclose(pts.max(axis=0), hi)
+        # every node on the slot boundary: on one of the four long faces of the plate
+        on_y = np.isclose(np.abs(pts[:, 1]), GEOM.spine_thickness / 2)
+        on_z = np.isclose(np.abs(pts[:, 2]), GEOM.spine_height / 2)
+        assert np.all(on_y | on_z)
+
+    def area(mesh, name):
+        x = mesh.points[mesh.surfaces[name]]
+        return 0.5 * np.linalg.norm(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), axis=1).sum()
+
+    expected = 2 * (GEOM.spine_thickness + GEOM.spine_height) * GEOM.length
+    assert area(act, "spine_interface") == pytest.approx(expected, rel=1e-9)
+    assert area(spn, "actuator_interface") == pytest.approx(expected, rel=1e-9)
+
+
+def test_conforming_interface_shared(conforming):
+    body = conforming.body
+    act_nodes = np.unique(body.tets[body.tet_regions == 1])
+    spn_nodes = np.unique(body.tets[body.tet_regions == 2])
+    shared = np.intersect1d(act_nodes, spn_nodes)
+    iface = np.unique(body.surfaces["interface"])
+    assert np.array_equal(shared, iface)
+    assert np.array_equal(body.node_sets["interface"], iface)
+    assert len(shared) > 50
+    # no duplicated points: sharing is by node, not by coincident copies
+    assert len(np.unique(np.round(body.points / 1e-9), axis=0)) == body.n_nodes
+    assert conforming.actuator is None and conforming.spine is None
+
+
+def test_counts_consistent(separate):
+    c = separate.counts
+    assert c["actuator_tets"] == separate.actuator.n_tets
+    assert c["spine_tets"] == separate.spine.n_tets
+    per = [c[f"cavity_{i}_triangles"] for i in (1, 2, 3, 4)]
+    assert sum(per) == c["cavity_triangles"]
+    assert per == [len(separate.actuator.surfaces[n]) for n in CAVITIES]
+    assert 2000 <= c["actuator_tets"] + c["spine_tets"] <= 5000
+
+
+def test_tiny_level_and_determinism():
+    a = mesh_arm(GEOM, "tiny")
+    b = mesh_arm(GEOM, "tiny")
+    assert a.actuator.n_tets + a.spine.n_tets < 1000
+    assert np.array_equal(a.actuator.tets, b.actuator.tets)
+    assert np.array_equal(a.actuator.points, b.actuator.points)
+
+
+def test_quadratic_order():
+    m = mesh_arm(GEOM, "tiny", order=2)
+    assert m.actuator.tets.shape[1] == 10 and m.spine.tets.shape[1] == 10
+    assert m.actuator.surfaces["cavity_1"].shape[1] == 6
+    for name in CAVITIES:
+        vol = enclosed_volume(m.actuator.points, m.actuator.surfaces[name])
+        assert vol == pytest.approx(GEOM.cavity_volume, rel=1e-9)
+
+
+def test_bad_arguments():
+    with pytest.raises(MeshError, match="level"):
+        mesh_arm(GEOM, "huge")
+    with pytest.raises(MeshError, match="order"):
+        mesh_arm(GEOM, "tiny", order=3)
+
+
+def test_closed_check_detects_hole(separate):
+    tri = separate.actuator.surfaces["cavity_1"]
+    with pytest.raises(MeshError, match="not closed"):
+        check_closed_surface(tri[1:], "cavity_1")
+    flipped = tri.copy()
+    flipped[0] = flipped[0, [0, 2, 1]]
+    with pytest.raises(MeshError, match="cavity_1"):
+        check_closed_surface(flipped, "cavity_1")
+
+
+@pytest.mark.slow
+def test_paper_level_counts():
+    m = mesh_arm(GEOM, "paper")
+    for key, target in PAPER_COUNTS.items():
+        assert abs(m.counts[key] - target) <= 0.10 * target, (key, m.counts[key], target)
+    assert PAPER_COUNTS == {"actuator_tets": 19466, "spine_tets": 7648, "cavity_triangles": 8056}
+    assert m.actuator.tet_signed_volumes().min() > 0
+
+
+# -------------------------------------------------------------------------------- cache
+def test_cache_roundtrip_and_corruption(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOFTQUAD_CACHE_DIR", str(tmp_path))
+    first = cached_arm_mesh(GEOM, "tiny")
+    files = list(tmp_path.glob("*.npz"))
+    assert len(files) == 1
+    mtime = files[0].stat().st_mtime_ns
+    second = cached_arm_mesh(GEOM, "tiny")
+    assert files[0].stat().st_mtime_ns == mtime  # loaded, not regenerated
+    for attr in ("actuator", "spine"):
+        a, b = getattr(first, attr), getattr(second, attr)
+        assert np.array_equal(a.points, b.points) and np.array_equal(a.tets, b.tets)
+        assert dict(a.region_names) == dict(b.region_names)
+        assert set(a.surfaces) == set(b.surfaces) and set(a.node_sets) == set(b.node_sets)
+        for k in a.surfaces:
+            assert np.array_equal(a.surfaces[k], b.surfaces[k])
+        for k in a.node_sets:
+            assert np.array_equal(a.node_sets[k], b.node_sets[k])
+    assert dict(first.counts) == dict(second.counts)
+    assert np.array_equal(first.tip_point, second.tip_point)
+    assert second.geometry == GEOM and second.level == "tiny"
+
+    files[0].write_bytes(b"not a zip file")
+    third = cached_arm_mesh(GEOM, "tiny")
+    assert np.array_equal(third.actuator.tets, first.actuator.tets)
+    assert cached_arm_mesh(GEOM, "tiny").actuator.n_tets == first.actuator.n_tets  # rewritten
+
+    conf = cached_arm_mesh(GEOM, "tiny", conforming=True)
+    assert conf.body is not None and len(list(tmp_path.glob("*.npz"))) == 2
+    again = cached_arm_mesh(GEOM, "tiny", conforming=True)
+    assert np.array_equal(conf.body.tets, again.body.tets)
+
+
+def test_cache_key_depends_on_inputs():
+    k = mesh_cache_key(GEOM, "tiny")
+    assert k == mesh_cache_key(ArmGeometry(), "tiny")
+    assert k != mesh_cache_key(dataclasses.replace(GEOM, length=0.12), "tiny")
+    assert k != mesh_cache_key(GEOM, "coarse")
+    assert k != mesh_cache_key(GEOM, "tiny", conforming=True)
+    assert k != mesh_cache_key(GEOM, "tiny", order=2)
