@@ -109,8 +109,10 @@ class ReducedAssembler:
             ws.append(np.broadcast_to(ww, a.shape)[valid])
         vvalid = red >= 0
         vsrc = np.broadcast_to((np.arange(m)[:, None] * nd + np.arange(nd))[:, :, None], red.shape)
+
         def cat(xs, dt):
             return np.concatenate(xs) if xs else np.zeros(0, dt)
+
         return (
             cat(ks, np.int64),
             cat(srcs, np.int64),

@@ -93,7 +93,17 @@ def element_hessians(C: np.ndarray, kin: ElementKinematics) -> np.ndarray:
     """K[e, (a,i), (b,k)] = sum_q W G_aj C[(i,j),(k,l)] G_bl  -> (m, 3nn, 3nn).
 
     C is d vec(P)/d vec(F) with row-major vec (index 3 i + j <-> F_ij), shape (m, Q, 9, 9).
+    Uses the fused numba kernel when available (softquad.fem.kernels).
     """
+    from softquad.fem import kernels
+
+    if kernels.HAVE_NUMBA:
+        return kernels.element_hessians_fused(C, kin.grads, kin.weights)
+    return element_hessians_numpy(C, kin)
+
+
+def element_hessians_numpy(C: np.ndarray, kin: ElementKinematics) -> np.ndarray:
+    """NumPy (einsum) version of element_hessians: the reference for the numba kernel."""
     m, Q, nn, _ = kin.grads.shape
     K = np.zeros((m, nn, 3, nn, 3))
     for q in range(Q):

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from softquad._threads import configure_threads
 from softquad.errors import ConvergenceError, SceneError
 from softquad.model.model import Model
 from softquad.model.state import Control, State
@@ -46,13 +47,22 @@ class Simulator:
         model: Model | System,
         linear_solver: str | None = None,
         newton: NewtonOptions | None = None,
-        project: bool = True,
+        hessian: str | None = None,
+        project: bool | None = None,
     ):
+        """hessian: the first Newton matrix tried ("exact", "projected", ...; see
+        softquad.solvers.newton.HESSIAN_MODES); project=True is shorthand for "projected"."""
+        if project is not None and hessian is None:
+            hessian = "projected" if project else "exact"
+        configure_threads()
         self.system = model if isinstance(model, System) else System(model)
         self.linear = make_linear_solver(self.system.assembler, linear_solver)
         self.newton = newton or NewtonOptions()
-        self.project = project
+        if hessian is not None:
+            self.newton = replace(self.newton, hessian=hessian)
         self._mass = self.system.assembler.csr(self.system.mass_data)
+        X = self.system.rest_positions
+        self.length_scale = float(np.linalg.norm(X.max(axis=0) - X.min(axis=0))) or 1.0
 
     # ------------------------------------------------------------------ helpers
     def _diagnose(self, load_factor: float) -> Callable[[np.ndarray], str]:
@@ -64,11 +74,14 @@ class Simulator:
 
         return diagnose
 
-    def _static_terms(self, u, order, with_ph, control: Control, f_ext_red):
+    def _static_terms(self, u, order, mode, control: Control, f_ext_red):
         sys_ = self.system
         x = sys_.positions(u, control.load_factor)
-        E, g, H = sys_.elastic(x, order, self.project)
-        Ep, gp, Hp = sys_.pressure(x, control.load_factor * control.cavity_pressures, order)
+        E, g, H = sys_.elastic(x, order, project=(mode != "exact"))
+        with_ph = mode != "projected_no_pressure"
+        Ep, gp, Hp = sys_.pressure(
+            x, control.load_factor * control.cavity_pressures, order if with_ph else min(order, 1)
+        )
         E += Ep - float(f_ext_red @ u)
         if order >= 1:
             g = g + gp - f_ext_red
@@ -106,8 +119,8 @@ class Simulator:
             f_ext = sys_.dofmap.restrict(sys_.external_force_full(s))
             scale = self._force_scale(sys_.positions(u, s), c, f_ext)
 
-            def obj(uu, order, with_ph, c=c, f_ext=f_ext):
-                return self._static_terms(uu, order, with_ph, c, f_ext)
+            def obj(uu, order, mode, c=c, f_ext=f_ext):
+                return self._static_terms(uu, order, mode, c, f_ext)
 
             u, st = minimize(
                 obj,
@@ -117,6 +130,7 @@ class Simulator:
                 self.newton,
                 context=f"static load step {k}/{load_steps} (load factor {s:.3g})",
                 diagnose=self._diagnose(s),
+                length_scale=self.length_scale,
             )
             stats.append(st)
             state = State(sys_.positions(u, s), np.zeros_like(state.positions), state.time)
@@ -160,8 +174,8 @@ class Simulator:
         f_ext = sys_.dofmap.restrict(sys_.external_force_full(control.load_factor))
         M = self._mass
 
-        def obj(u, order, with_ph):
-            E, g, H = self._static_terms(u, order, with_ph, control, f_ext)
+        def obj(u, order, mode):
+            E, g, H = self._static_terms(u, order, mode, control, f_ext)
             d = u - u_pred
             Md = M @ d
             E += 0.5 * float(d @ Md) / h**2
@@ -186,6 +200,7 @@ class Simulator:
             self.newton,
             context=f"implicit Euler step at t = {state.time:.6g} s (dt = {h:g} s)",
             diagnose=self._diagnose(control.load_factor),
+            length_scale=self.length_scale,
         )
         x1 = sys_.positions(u1, control.load_factor)
         v1 = (x1 - state.positions) / h

@@ -1,9 +1,15 @@
 """Newton's method with a backtracking line search on an energy (incremental potential).
 
 The objective provides value, reduced gradient and Hessian values in the assembler's fixed
-pattern. Elastic Hessians are PSD-projected per integration point; the pressure stiffness is
-included when the total stays positive definite and dropped (with the exact gradient kept, so
-the minimiser is unchanged) when it does not.
+pattern. The Newton matrix is chosen per iteration, in this order, until one is positive
+definite and gives a descent direction (the gradient is always exact, so the minimiser does not
+depend on the choice):
+  "exact":      exact elastic tangent + exact pressure stiffness (quadratic convergence);
+  "projected":  elastic tangent PSD-projected per integration point (Smith et al. 2018 sec. 4.6)
+                + pressure stiffness;
+  "projected_no_pressure": projected elastic tangent alone (always PSD with enough supports).
+Projection alone converges only linearly for Stable Neo-Hookean with lambda = 0, whose twist
+eigenvalues vanish at rest, so it is the fallback, not the default.
 """
 
 from __future__ import annotations
@@ -20,12 +26,14 @@ from softquad.solvers.linear import NotPositiveDefinite
 
 @dataclass
 class NewtonOptions:
-    rtol: float = 1e-8  # |g| <= rtol * force scale
+    rtol: float = 1e-7  # converged when |g| <= rtol * force scale ...
     atol: float = 1e-12  # N, absolute floor
+    xtol: float = 1e-12  # ... or when the Newton step is below xtol * length scale (round-off)
     max_iterations: int = 50
     max_line_search: int = 30
     armijo: float = 1e-4
     min_iterations: int = 0
+    hessian: str = "exact"  # first Newton matrix tried; see HESSIAN_MODES
 
 
 @dataclass
@@ -37,11 +45,13 @@ class NewtonStats:
     factor_s: float = 0.0
     solve_s: float = 0.0
     line_search_evals: int = 0
-    pressure_stiffness_dropped: int = 0
+    fallbacks: dict = field(default_factory=dict)  # Hessian mode -> times it was needed
     history: list = field(default_factory=list)
 
 
-# objective(u, order, with_pressure_hessian) -> (energy, gradient, hessian_data)
+HESSIAN_MODES = ("exact", "projected", "projected_no_pressure")
+
+# objective(u, order, hessian_mode) -> (energy, gradient, hessian_data)
 Objective = Callable[[np.ndarray, int, bool], tuple]
 
 
@@ -53,12 +63,19 @@ def minimize(
     options: NewtonOptions | None = None,
     context: str = "",
     diagnose: Callable[[np.ndarray], str] | None = None,
+    length_scale: float = 1.0,
 ) -> tuple[np.ndarray, NewtonStats]:
     opt = options or NewtonOptions()
     st = NewtonStats()
+    first_mode = HESSIAN_MODES.index(opt.hessian) if opt.hessian in HESSIAN_MODES else None
+    if first_mode is None:
+        raise ValueError(
+            f"NewtonOptions.hessian must be one of {HESSIAN_MODES}, got {opt.hessian!r}"
+        )
+    first_mode = HESSIAN_MODES[first_mode]
     u = u0.copy()
     t0 = time.perf_counter()
-    E, g, H = objective(u, 2, True)
+    E, g, H = objective(u, 2, first_mode)
     st.assembly_s += time.perf_counter() - t0
     if not np.isfinite(E):
         raise ConvergenceError(
@@ -80,7 +97,7 @@ def minimize(
             return u, st
         if it == opt.max_iterations:
             break
-        d, slope = _newton_direction(objective, u, g, H, linear_solver, st)
+        d, slope = _newton_direction(objective, u, g, H, first_mode, linear_solver, st)
         if d is None:
             raise ConvergenceError(
                 f"{context}: the projected Hessian is not positive definite at Newton "
@@ -90,7 +107,7 @@ def minimize(
         alpha = 1.0
         t3 = time.perf_counter()
         for _ in range(opt.max_line_search):
-            E_new = objective(u + alpha * d, 0, False)[0]
+            E_new = objective(u + alpha * d, 0, first_mode)[0]
             st.line_search_evals += 1
             if np.isfinite(E_new) and E_new <= E + opt.armijo * alpha * slope:
                 break
@@ -107,8 +124,14 @@ def minimize(
                 "load steps, or a finer mesh. " + (diagnose(u) if diagnose else "")
             )
         u = u + alpha * d
-        E, g, H = objective(u, 2, True)
+        E, g, H = objective(u, 2, first_mode)
         st.assembly_s += time.perf_counter() - t3
+        if alpha * float(np.abs(d).max(initial=0.0)) <= opt.xtol * length_scale:
+            # The update is at the round-off level of the coordinates: the residual cannot
+            # be reduced further in floating point.
+            st.iterations, st.residual = it + 1, float(np.linalg.norm(g))
+            st.history.append(st.residual)
+            return u, st
     raise ConvergenceError(
         f"{context}: Newton did not converge in {opt.max_iterations} iterations "
         f"(|g| = {st.history[-1]:.3e} N, tolerance {tol:.3e} N; history "
@@ -117,26 +140,27 @@ def minimize(
     )
 
 
-def _newton_direction(objective, u, g, H, linear_solver, st: NewtonStats):
-    """Solve H d = -g; if H (with pressure stiffness) is not positive definite or d is not a
-    descent direction, retry with the pressure stiffness dropped. None if that fails too."""
-    for attempt in range(2):
+def _newton_direction(objective, u, g, H, mode, linear_solver, st: NewtonStats):
+    """Solve H d = -g with the first Newton matrix (from `mode` on) that is positive definite
+    and gives a descent direction. (None, 0) if none does."""
+    modes = HESSIAN_MODES[HESSIAN_MODES.index(mode) :]
+    for k, m in enumerate(modes):
+        if k > 0:
+            st.fallbacks[m] = st.fallbacks.get(m, 0) + 1
+            t3 = time.perf_counter()
+            H = objective(u, 2, m)[2]
+            st.assembly_s += time.perf_counter() - t3
         t1 = time.perf_counter()
         try:
             linear_solver.factor(H)
         except NotPositiveDefinite:
-            d = None
-        else:
-            t2 = time.perf_counter()
-            st.factor_s += t2 - t1
-            d = -linear_solver.solve(g)
-            st.solve_s += time.perf_counter() - t2
-            slope = float(g @ d)
-            if np.all(np.isfinite(d)) and slope < 0:
-                return d, slope
-        if attempt == 0:
-            st.pressure_stiffness_dropped += 1
-            t3 = time.perf_counter()
-            _, _, H = objective(u, 2, False)
-            st.assembly_s += time.perf_counter() - t3
+            st.factor_s += time.perf_counter() - t1
+            continue
+        t2 = time.perf_counter()
+        st.factor_s += t2 - t1
+        d = -linear_solver.solve(g)
+        st.solve_s += time.perf_counter() - t2
+        slope = float(g @ d)
+        if np.all(np.isfinite(d)) and slope < 0:
+            return d, slope
     return None, 0.0
