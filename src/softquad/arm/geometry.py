@@ -62,8 +62,11 @@ class ArmGeometry:
             that moulds reliably in DragonSkin 30 and survives ~100 kPa without ballooning.
         spine_thickness: TPU spine plate thickness in y, 2 mm: bending stiffness in y is
             ~ t^3, so a thin plate keeps the arm compliant horizontally.
-        spine_height: spine plate height in z, 16 mm: stiffness in z ~ h^3 is (16/2)^2 = 64x that
-            in y, which carries the thrust and motor weight.
+        spine_height: spine plate height in z, 10 mm: stiffness in z ~ h^3 is (10/2)^2 = 25x that
+            in y, which carries the motor weight and thrust, while still letting the pressures
+            move the tip vertically: the paper's PI experiment reaches +-1 cm in z. With a
+            16 mm spine the two lower cavities at Pmax lifted the coarse-mesh tip only 4.7 mm,
+            so those targets were unreachable; 10 mm gives 12.5 mm (measured, see docs).
         slot_wall: silicone between the spine slot and each inner cavity wall (y), 1.5 mm.
         septum: horizontal silicone wall at z = 0 separating top and bottom cavities, 2 mm.
         cavity_start: x of the proximal cavity end, 8 mm: the proximal end wall (and room for the
@@ -80,7 +83,7 @@ class ArmGeometry:
     height: float = 0.020
     outer_wall: float = 0.002
     spine_thickness: float = 0.002
-    spine_height: float = 0.016
+    spine_height: float = 0.010
     slot_wall: float = 0.0015
     septum: float = 0.002
     cavity_start: float = 0.008

@@ -63,7 +63,7 @@ MESH_LEVELS: Mapping[str, MeshSizes] = MappingProxyType(
         "tiny": MeshSizes(bulk=0.030, cavity=0.030, spine=0.030),
         "coarse": MeshSizes(bulk=0.006, cavity=0.006, spine=0.005),
         "medium": MeshSizes(bulk=0.0045, cavity=0.003, spine=0.0022, grading=0.001),
-        "paper": MeshSizes(bulk=0.0032, cavity=0.0019, spine=0.0013, grading=0.001),
+        "paper": MeshSizes(bulk=0.0032, cavity=0.0019, spine=0.0012, grading=0.001),
     }
 )
 

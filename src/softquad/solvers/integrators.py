@@ -227,23 +227,40 @@ class Simulator:
         M = self._mass
         t1 = time.perf_counter()
         A = (1 + h * rM) * sys_.mass_data + h * (h + rK) * K
+        where = f"sofa step at t = {state.time:.6g} s (dt = {h:g} s)"
+        hint = "reduce dt, ramp the loads more slowly, or use integrator = 'implicit_euler'"
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(f))):
+            raise ConvergenceError(
+                f"{where}: non-finite forces or stiffness (an element was "
+                f"inverted by the previous step); {hint}"
+            )
         try:
             self.linear.factor(A)
         except NotPositiveDefinite:
             _, _, K = sys_.elastic(x0, 2, project=True)
             A = (1 + h * rM) * sys_.mass_data + h * (h + rK) * K
-            self.linear.factor(A)
+            try:
+                self.linear.factor(A)
+            except NotPositiveDefinite:
+                raise ConvergenceError(
+                    f"{where}: the linearised system is singular; {hint}"
+                ) from None
         t2 = time.perf_counter()
         Kv = sys_.assembler.csr(K) @ v0
         rhs = h * (f - (h + rK) * Kv - rM * (M @ v0))
         dv = self.linear.solve(rhs)
         t3 = time.perf_counter()
         if not np.all(np.isfinite(dv)):
-            raise ConvergenceError(
-                f"sofa step at t = {state.time:.6g} s produced NaN; reduce dt ({h:g} s)"
-            )
+            raise ConvergenceError(f"{where}: the solve produced NaN; {hint}")
         v1 = v0 + dv
         u1 = sys_.reduced(x0) + h * v1
         x1 = sys_.positions(u1, control.load_factor)
+        jmin, at = sys_.min_jacobian(x1)
+        if not jmin > 0:
+            # SOFA would carry on with inverted elements; a single linearised step cannot
+            # recover from them, so stop here with the reason.
+            raise ConvergenceError(
+                f"{where}: the step inverted an element (det F = {jmin:.3g} in {at}); {hint}"
+            )
         vfull = (x1 - x0) / h
         return State(x1, vfull, state.time + h), StepStats(1, 0.0, 0.0, t1 - t0, t2 - t1, t3 - t2)

@@ -1,0 +1,169 @@
+"""The `softquad` command.
+
+softquad reproduce [--out DIR] [--level coarse] [--arms 1|4] ...   the paper's experiments
+softquad reproduce --resume DIR                                    continue an interrupted run
+softquad run periodic|pi [--out DIR] ...                           one experiment
+softquad solve scene.toml --out DIR                                a user scene (TOML)
+softquad mesh [--level paper]                                      arm mesh counts
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from datetime import datetime
+from pathlib import Path
+
+from softquad.errors import SoftquadError
+
+
+def _experiment_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>)")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="continue the interrupted run in DIR (its config.json is used)",
+    )
+    p.add_argument(
+        "--level", default="coarse", help="arm mesh level: tiny | coarse (default) | medium | paper"
+    )
+    p.add_argument("--materials", default="paper", help="paper (default) | physical")
+    p.add_argument(
+        "--order",
+        type=int,
+        default=1,
+        choices=(1, 2),
+        help="1: 4-node tets (default), 2: 10-node tets",
+    )
+    p.add_argument(
+        "--arms",
+        type=int,
+        default=1,
+        choices=(1, 4),
+        help="1 arm (default) or the 4-arm quadrotor scene",
+    )
+    p.add_argument(
+        "--conforming",
+        action="store_true",
+        help="one conforming mesh instead of the tie-coupled spine and actuator",
+    )
+    p.add_argument(
+        "--pressure-scale",
+        type=float,
+        default=None,
+        metavar="PA_PER_VALUE",
+        help="Pa per SOFA scene pressure value (default: calibrate to the paper's 5 cm)",
+    )
+    p.add_argument("--periods", type=float, default=1.0, help="periodic: number of periods")
+    p.add_argument("--periodic-dt", type=float, default=0.1, help="periodic: time step (s)")
+    p.add_argument(
+        "--pi-fem-dt",
+        type=float,
+        default=0.25,
+        help="PI: FEM time step (s); the controller runs every control step",
+    )
+    p.add_argument(
+        "--pi-max-time", type=float, default=400.0, help="PI: simulated time limit per quadrant (s)"
+    )
+    p.add_argument("--quadrants", default="Q1,Q2,Q3,Q4", help="PI: comma-separated quadrants")
+    p.add_argument("--linear-solver", default=None, help="pardiso | scipy (default: best)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+
+
+def _config(args):
+    from softquad.experiments.config import ExperimentConfig
+
+    return ExperimentConfig(
+        level=args.level,
+        materials=args.materials,
+        order=args.order,
+        n_arms=args.arms,
+        conforming=args.conforming,
+        linear_solver=args.linear_solver,
+        pa_per_value=args.pressure_scale,
+        periodic_periods=args.periods,
+        periodic_dt_s=args.periodic_dt,
+        pi_fem_dt_s=args.pi_fem_dt,
+        pi_max_time_s=args.pi_max_time,
+        quadrants=tuple(q.strip() for q in args.quadrants.split(",") if q.strip()),
+    )
+
+
+def _out_dir(args) -> Path:
+    if args.resume is not None:
+        return args.resume
+    if args.out is not None:
+        return args.out
+    return Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def _cmd_reproduce(args, stages=("periodic", "pi")) -> int:
+    from softquad.experiments.reproduce import reproduce
+
+    cfg = None if args.resume else _config(args)
+    reproduce(_out_dir(args), cfg, resume=args.resume is not None, quiet=args.quiet, stages=stages)
+    return 0
+
+
+def _cmd_run(args) -> int:
+    return _cmd_reproduce(args, stages=(args.name,))
+
+
+def _cmd_mesh(args) -> int:
+    from softquad.arm.cache import cached_arm_mesh
+    from softquad.arm.geometry import ArmGeometry
+
+    m = cached_arm_mesh(ArmGeometry(), args.level, conforming=args.conforming, order=args.order)
+    c = m.counts
+    print(
+        f"arm mesh '{args.level}': actuator {c['actuator_tets']} tets (paper 19466), spine "
+        f"{c['spine_tets']} tets (paper 7648), cavity walls {c['cavity_triangles']} triangles "
+        f"(paper 8056), {c['nodes']} nodes"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from softquad import __version__
+    from softquad.cli_solve import add_solve_parser
+
+    parser = argparse.ArgumentParser(
+        prog="softquad", description="FEM simulation and control of the PMSQ soft arm"
+    )
+    parser.add_argument("--version", action="version", version=f"softquad {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("reproduce", help="run the paper's experiments and write a report")
+    _experiment_args(p)
+    p.set_defaults(func=_cmd_reproduce)
+    p = sub.add_parser("run", help="run one of the paper's experiments")
+    p.add_argument("name", choices=("periodic", "pi"))
+    _experiment_args(p)
+    p.set_defaults(func=_cmd_run)
+    add_solve_parser(sub)
+    p = sub.add_parser("mesh", help="generate (and cache) the arm mesh, print its counts")
+    p.add_argument("--level", default="coarse")
+    p.add_argument("--order", type=int, default=1, choices=(1, 2))
+    p.add_argument("--conforming", action="store_true")
+    p.set_defaults(func=_cmd_mesh)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except SoftquadError as exc:
+        print(f"softquad: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        out = getattr(args, "out", None) or getattr(args, "resume", None)
+        hint = f" Continue with: softquad {args.command} --resume {out}" if out else ""
+        print(f"\nsoftquad: interrupted; results so far are on disk.{hint}", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""Configuration of the paper's experiments (one frozen dataclass, saved with every run)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+from softquad.errors import SceneError
+
+PAPER_MAX_DY_M = 0.05  # paper sec. III-A: maximum bending displacement Delta_Y = 5 cm
+PAPER_MAX_DX_M = 0.018  # Delta_X = 1.8 cm
+
+#: Quadrant targets (x, y, z) relative to the undeformed tip, m (paper: (0, +-1.5, +-1.0) cm).
+#: Q_i is the quadrant in which cavity i sits (paper Fig. 9: the cavity governs the deflection
+#: toward the diagonally opposite quadrant), so that Q3 and Q4 lie below the arm, where the paper
+#: says gravity deflects it.
+QUADRANT_TARGETS_M = {
+    "Q1": (0.0, 0.015, 0.010),
+    "Q2": (0.0, -0.015, 0.010),
+    "Q3": (0.0, 0.015, -0.010),
+    "Q4": (0.0, -0.015, -0.010),
+}
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    level: str = "coarse"  # arm mesh level: tiny | coarse | medium | paper
+    materials: str = "paper"  # material preset: paper | physical
+    order: int = 1  # 1: 4-node tets (the paper's), 2: 10-node tets
+    n_arms: int = 1  # 1, or 4 for the quadrotor scene
+    conforming: bool = False  # one conforming mesh instead of tie-coupled spine + actuator
+    linear_solver: str | None = None  # pardiso | scipy (None: best available)
+    # Pressure scale: Pa per SOFA scene pressure value. None: calibrate it so that the periodic
+    # experiment's maximum |dY| is the paper's 5 cm (the geometry is not published).
+    pa_per_value: float | None = None
+    calibration_target_m: float = PAPER_MAX_DY_M
+    # periodic experiment (paper eq. 2-3)
+    periodic_periods: float = 1.0
+    periodic_dt_s: float = 0.1
+    # PI experiment (paper eq. 4-12)
+    quadrants: tuple[str, ...] = ("Q1", "Q2", "Q3", "Q4")
+    pi_fem_dt_s: float = 0.25  # FEM step; the controller runs every control step in between
+    pi_predictor: bool = True  # first-order tip prediction between FEM steps (pi_control.py)
+    pi_max_time_s: float = 400.0
+    pi_hold_s: float = 1.0
+    # Stop early as unreachable when a cavity sits at Pmax and e_k has not improved by 1 % for
+    # this long (the target lies outside what the bounded pressures can reach).
+    pi_stall_s: float = 20.0  # converged once e_k = 0 (all demands in the deadband) this long
+    # output
+    vtu_every_s: float = 0.5
+    checkpoint_every_steps: int = 20
+    rayleigh_mass: float = 0.0
+    rayleigh_stiffness: float = 0.0
+
+    def __post_init__(self) -> None:
+        def bad(name, why):
+            raise SceneError(f"experiment config: {name} = {getattr(self, name)!r} {why}")
+
+        if self.order not in (1, 2):
+            bad("order", "must be 1 (tet4) or 2 (tet10)")
+        if self.n_arms not in (1, 4):
+            bad("n_arms", "must be 1 or 4")
+        for name in (
+            "periodic_dt_s",
+            "pi_fem_dt_s",
+            "pi_max_time_s",
+            "vtu_every_s",
+            "periodic_periods",
+            "calibration_target_m",
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0):
+                bad(name, "must be a positive number")
+        if self.pa_per_value is not None and not self.pa_per_value > 0:
+            bad("pa_per_value", "must be > 0 Pa per scene value, or None to calibrate")
+        unknown = [q for q in self.quadrants if q not in QUADRANT_TARGETS_M]
+        if unknown:
+            raise SceneError(
+                f"experiment config: unknown quadrants {unknown}; use {list(QUADRANT_TARGETS_M)}"
+            )
+        object.__setattr__(self, "quadrants", tuple(self.quadrants))
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2)
+
+    @classmethod
+    def from_json(cls, text: str) -> ExperimentConfig:
+        data = json.loads(text)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise SceneError(f"experiment config: unknown keys {unknown}")
+        if "quadrants" in data:
+            data["quadrants"] = tuple(data["quadrants"])
+        return cls(**data)
+
+    def save(self, path: Path) -> None:
+        Path(path).write_text(self.to_json())
+
+    @classmethod
+    def load(cls, path: Path) -> ExperimentConfig:
+        return cls.from_json(Path(path).read_text())

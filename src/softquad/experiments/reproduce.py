@@ -1,0 +1,226 @@
+"""`softquad reproduce`: the paper's experiments on the default arm, into one run folder.
+
+Stages (each written to disk as it finishes, so `--resume DIR` continues where a run stopped):
+gravity equilibrium -> pressure-scale calibration -> periodic experiment -> PI experiment in
+each quadrant -> figures and report.md.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+from softquad.control.pi import PIParams
+from softquad.errors import SceneError
+from softquad.experiments.arm_sim import ArmSimulation
+from softquad.experiments.calibration import CalibrationResult, calibrate_pressure_scale
+from softquad.experiments.config import QUADRANT_TARGETS_M, ExperimentConfig
+from softquad.experiments.periodic import PeriodicSummary, run_periodic
+from softquad.experiments.pi_control import PISummary, run_pi_quadrant
+from softquad.experiments.recorder import load_checkpoint, save_checkpoint
+from softquad.units import paper_parameters_si
+
+
+def _log(msg: str, quiet: bool) -> None:
+    if not quiet:
+        print(msg, flush=True)
+
+
+def _write_json(path: Path, data) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default))
+    tmp.replace(path)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o))
+
+
+def prepare_run_dir(out: Path, config: ExperimentConfig, resume: bool) -> ExperimentConfig:
+    out = Path(out)
+    cfg_path = out / "config.json"
+    if resume:
+        if not cfg_path.exists():
+            raise SceneError(
+                f"--resume {out}: no config.json there; it is not a softquad run folder "
+                "(start a new run with --out DIR)"
+            )
+        return ExperimentConfig.load(cfg_path)
+    if out.exists() and any(out.iterdir()):
+        raise SceneError(
+            f"output folder {out} exists and is not empty; choose another --out, or continue "
+            f"that run with --resume {out}"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    config.save(cfg_path)
+    return config
+
+
+def pi_params(pa_per_value: float) -> tuple[PIParams, object]:
+    """The paper's PI parameters in SI for a pressure scale (Pa per scene value)."""
+    si = paper_parameters_si(dt_scene=1e3 / pa_per_value)
+    return PIParams.from_paper(si), si
+
+
+def reproduce(
+    out: Path,
+    config: ExperimentConfig | None = None,
+    resume: bool = False,
+    quiet: bool = False,
+    stages: tuple[str, ...] = ("periodic", "pi"),
+) -> dict:
+    out = Path(out)
+    config = prepare_run_dir(out, config or ExperimentConfig(), resume)
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    _log(f"softquad reproduce -> {out}", quiet)
+    asim = ArmSimulation(config)
+    counts = dict(asim.scene.meshes.counts)
+    _log(
+        f"arm mesh '{config.level}': actuator {counts['actuator_tets']} tets, spine "
+        f"{counts['spine_tets']} tets, cavity walls {counts['cavity_triangles']} triangles "
+        f"(paper: 19466 / 7648 / 8056); {asim.system.dofmap.n_reduced} unknowns",
+        quiet,
+    )
+    _log(asim.scene.materials.describe(), quiet)
+
+    # 1. Gravity equilibrium (the unactuated arm).
+    g_path = out / "gravity_state.npz"
+    ck = load_checkpoint(g_path)
+    if ck is None:
+        t = time.perf_counter()
+        gstate = asim.equilibrium(np.zeros(4), load_steps=2)
+        save_checkpoint(g_path, gstate, {})
+        timings["gravity_s"] = time.perf_counter() - t
+    else:
+        gstate = ck[0]
+    sag = asim.tip_displacements(gstate)[0]
+    _log(f"gravity: tip displacement {np.round(sag * 1e3, 3).tolist()} mm", quiet)
+
+    # 2. Pressure scale.
+    cal_path = out / "calibration.json"
+    if config.pa_per_value is not None:
+        pa_per_value = config.pa_per_value
+        calibration = None
+    elif cal_path.exists():
+        calibration = json.loads(cal_path.read_text())
+        pa_per_value = calibration["pa_per_value"]
+    else:
+        t = time.perf_counter()
+        _log("calibrating the pressure scale to the paper's |dY| = 5 cm ...", quiet)
+        cal: CalibrationResult = calibrate_pressure_scale(
+            asim,
+            gstate,
+            config.calibration_target_m,
+            progress=None
+            if quiet
+            else (
+                lambda p, dy: print(f"  {p / 1e3:6.1f} kPa -> |dY| = {dy * 100:.2f} cm", flush=True)
+            ),
+        )
+        calibration = asdict(cal)
+        _write_json(cal_path, calibration)
+        pa_per_value = cal.pa_per_value
+        timings["calibration_s"] = time.perf_counter() - t
+    params, si = pi_params(pa_per_value)
+    _log(
+        f"pressure scale: 1 scene value = {pa_per_value / 1e3:.2f} kPa "
+        f"(SOFA dt = {si.dt_scene * 1e3:.2f} ms in mm-kg-s); Pmax = {si.p_max_pa / 1e3:.1f} kPa",
+        quiet,
+    )
+
+    results: dict = {
+        "config": asdict(config),
+        "counts": counts,
+        "calibration": calibration,
+        "pa_per_value": pa_per_value,
+        "gravity_tip_displacement_m": sag.tolist(),
+    }
+    # 3. Periodic experiment.
+    if "periodic" in stages:
+        pdir = out / "periodic"
+        spath = pdir / "summary.json"
+        if spath.exists():
+            periodic = json.loads(spath.read_text())
+        else:
+            t = time.perf_counter()
+            summary: PeriodicSummary = run_periodic(
+                asim,
+                si.amplitude_pa,
+                si.offset_pa,
+                si.frequency_hz,
+                pdir,
+                gstate,
+                resume=resume,
+                show_progress=not quiet,
+            )
+            periodic = summary.to_dict()
+            _write_json(spath, periodic)
+            timings["periodic_s"] = time.perf_counter() - t
+        results["periodic"] = periodic
+        _log(
+            f"periodic: max |dY| = {periodic['max_abs_dy_m'] * 100:.2f} cm, max |dX| = "
+            f"{periodic['max_abs_dx_m'] * 100:.2f} cm (paper: 5 cm, 1.8 cm)",
+            quiet,
+        )
+    # 4. PI experiment, one run per quadrant.
+    if "pi" in stages:
+        results["pi"] = {}
+        for q in config.quadrants:
+            qdir = out / "pi" / q
+            spath = qdir / "summary.json"
+            if spath.exists():
+                summ = json.loads(spath.read_text())
+            else:
+                t = time.perf_counter()
+                s: PISummary = run_pi_quadrant(
+                    asim,
+                    params,
+                    q,
+                    QUADRANT_TARGETS_M[q],
+                    qdir,
+                    gstate,
+                    resume=resume,
+                    show_progress=not quiet,
+                )
+                summ = s.to_dict()
+                _write_json(spath, summ)
+                timings[f"pi_{q}_s"] = time.perf_counter() - t
+            results["pi"][q] = summ
+            conv = (
+                f"converged at t = {summ['time_to_converge_s']:.1f} s"
+                if summ["converged"]
+                else "NOT converged (unreachable: saturated at Pmax)"
+                if summ["stopped_unreachable"]
+                else "NOT converged"
+            )
+            _log(
+                f"PI {q}: {conv}; final |p* - p| = {summ['final_position_error_m'] * 1e3:.3f} mm,"
+                f" pressures {np.round(np.array(summ['final_pressures_pa']) / 1e3, 2).tolist()} kPa",
+                quiet,
+            )
+    # 5. Figures and report.
+    from softquad.experiments.report import write_report
+
+    t = time.perf_counter()
+    timings["total_s"] = time.perf_counter() - t0
+    results["timings"] = timings
+    results["machine"] = f"{platform.machine()} {platform.processor()} {platform.python_version()}"
+    write_report(out, results, asim, si)
+    timings["report_s"] = time.perf_counter() - t
+    _write_json(out / "results.json", results)
+    _log(f"report: {out / 'report.md'}", quiet)
+    return results
+
+
+def quick_config(**changes) -> ExperimentConfig:
+    return replace(ExperimentConfig(), **changes)

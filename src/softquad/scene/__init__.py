@@ -1,0 +1,27 @@
+"""Scene files: a TOML description of one body, its loads and what to solve.
+
+>>> from softquad.scene import load_scene, build_model, run_scene
+>>> result = run_scene("examples/cantilever_cavity/scene.toml", "out")
+
+`load_scene` validates the file (schema.py), `build_model` turns it into a Model (build.py),
+`run_scene` runs it and writes probes.csv, cavities.csv, a PVD series, scene.toml and
+summary.json (run.py). See examples/cantilever_cavity/README.md for every key.
+"""
+
+from softquad.scene.build import BODY_NAME, BuiltScene, build_model, load_scene_mesh
+from softquad.scene.run import CAVITY_COLUMNS, PROBE_COLUMNS, RunResult, run_scene
+from softquad.scene.schema import Scene, load_scene, parse_scene
+
+__all__ = [
+    "BODY_NAME",
+    "CAVITY_COLUMNS",
+    "PROBE_COLUMNS",
+    "BuiltScene",
+    "RunResult",
+    "Scene",
+    "build_model",
+    "load_scene",
+    "load_scene_mesh",
+    "parse_scene",
+    "run_scene",
+]

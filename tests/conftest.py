@@ -1,0 +1,45 @@
+"""Small shared helpers for the validation and engine tests (beam models, beam theory)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softquad.materials import LinearElastic
+from softquad.mesh import to_tet10
+from softquad.mesh.generate import box_mesh
+from softquad.model.model import Body, Fixed, MaterialAssignment, Model
+
+
+def beam_mesh(length, width, height, divisions, order):
+    """Structured box beam along x, clamped face x_min; tet4 (order 1) or tet10 (order 2)."""
+    mesh = box_mesh((length, width, height), divisions)
+    return to_tet10(mesh) if order == 2 else mesh
+
+
+def clamped_beam_model(mesh, law, density, gravity=(0.0, 0.0, 0.0), **model_kwargs):
+    """One body "beam", all three components of the x_min face fixed (a built-in end)."""
+    return Model(
+        bodies=(Body("beam", mesh, (MaterialAssignment(law, density),)),),
+        fixed=(Fixed("beam", mesh.node_sets["x_min"]),),
+        gravity=np.asarray(gravity, dtype=float),
+        **model_kwargs,
+    )
+
+
+def timoshenko_uniform_load_tip(q, length, E, nu, width, height):
+    """Tip deflection (m) of a cantilever under a uniform line load q (N/m):
+    Euler-Bernoulli q L^4 / (8 E I) plus the Timoshenko shear term q L^2 / (2 kappa G A),
+    kappa = 10 (1 + nu) / (12 + 11 nu) for a rectangle (Cowper 1966)."""
+    inertia = width * height**3 / 12.0
+    area = width * height
+    shear_modulus = E / (2.0 * (1.0 + nu))
+    kappa = 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu)
+    return q * length**4 / (8.0 * E * inertia) + q * length**2 / (
+        2.0 * kappa * shear_modulus * area
+    )
+
+
+@pytest.fixture
+def linear_law():
+    return LinearElastic.from_youngs(1.0e6, 0.3)
