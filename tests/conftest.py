@@ -35,9 +35,7 @@ def timoshenko_uniform_load_tip(q, length, E, nu, width, height):
     area = width * height
     shear_modulus = E / (2.0 * (1.0 + nu))
     kappa = 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu)
-    return q * length**4 / (8.0 * E * inertia) + q * length**2 / (
-        2.0 * kappa * shear_modulus * area
-    )
+    return q * length**4 / (8.0 * E * inertia) + q * length**2 / (2.0 * kappa * shear_modulus * area)
 
 
 @pytest.fixture

@@ -32,9 +32,7 @@ def test_periodic_quarter_period():
     p = periodic_pressures(5.0, A, P0, F)
     np.testing.assert_allclose(p, [0.0, 1.3e5, 0.0, 1.3e5], atol=1e-9)
     # t = 3 / (4 f) = 15 s: reversed
-    np.testing.assert_allclose(
-        periodic_pressures(15.0, A, P0, F), [1.3e5, 0.0, 1.3e5, 0.0], atol=1e-6
-    )
+    np.testing.assert_allclose(periodic_pressures(15.0, A, P0, F), [1.3e5, 0.0, 1.3e5, 0.0], atol=1e-6)
 
 
 def test_periodic_range_antisymmetry_and_pairs():
@@ -217,9 +215,7 @@ def test_state_save_restore_and_reset():
     np.testing.assert_array_equal(s.pressures_pa, [1, 1, 1, 1])
     assert c.last_info is None
     # after reset the sequence starts over
-    np.testing.assert_array_equal(
-        c(0.0, obs[0]), make_controller(initial_pressures_pa=[1] * 4)(0.0, obs[0])
-    )
+    np.testing.assert_array_equal(c(0.0, obs[0]), make_controller(initial_pressures_pa=[1] * 4)(0.0, obs[0]))
 
 
 def test_state_is_immutable_copy():

@@ -59,8 +59,7 @@ def fd_jacobian(grad, x, h):
         e = np.zeros(x.size)
         e[i] = h
         cols.append(
-            (grad((x.ravel() + e).reshape(x.shape)) - grad((x.ravel() - e).reshape(x.shape)))
-            / (2 * h)
+            (grad((x.ravel() + e).reshape(x.shape)) - grad((x.ravel() - e).reshape(x.shape))) / (2 * h)
         )
     return np.array(cols).T
 

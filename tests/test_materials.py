@@ -230,9 +230,7 @@ def test_eigensystem_reconstructs_tangent(name):
     law = LAWS[name]
     F = np.concatenate([f_near_identity(), indefinite_cases(name)])
     w, Q = law.eigensystem(F)
-    np.testing.assert_allclose(
-        Q.transpose(0, 2, 1) @ Q, np.broadcast_to(np.eye(9), Q.shape), atol=1e-12
-    )
+    np.testing.assert_allclose(Q.transpose(0, 2, 1) @ Q, np.broadcast_to(np.eye(9), Q.shape), atol=1e-12)
     T = law.tangent(F)
     scale = np.abs(T).max()
     T_eig = np.einsum("pae,pe,pbe->pab", Q, w, Q)

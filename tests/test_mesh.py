@@ -122,9 +122,7 @@ def test_box_mesh_rejects_bad_arguments():
 def two_region_box() -> TetMesh:
     m = box_mesh(SIZE, DIV)
     centroid_x = m.points[m.tets].mean(axis=1)[:, 0]
-    return m.replace(
-        tet_regions=np.where(centroid_x < 1.0, 1, 2), region_names={"left": 1, "right": 2}
-    )
+    return m.replace(tet_regions=np.where(centroid_x < 1.0, 1, 2), region_names={"left": 1, "right": 2})
 
 
 @pytest.mark.parametrize("quadratic", [False, True], ids=["tet4", "tet10"])

@@ -93,9 +93,7 @@ def test_example_solve_writes_all_outputs(example_dir, tmp_path):
 def test_static_pressure_schedule_uses_load_factor_as_time(example_dir, tmp_path):
     text = (example_dir / "scene.toml").read_text()
     text = text.replace('element = "tet10"', 'element = "tet4"')
-    text = text.replace(
-        "pressure = 2.0e4 ", "times = [0.0, 0.5, 1.0]\nvalues = [0.0, 3.0e4, 1.0e4] "
-    )
+    text = text.replace("pressure = 2.0e4 ", "times = [0.0, 0.5, 1.0]\nvalues = [0.0, 3.0e4, 1.0e4] ")
     scene = tmp_path / "scene.toml"
     scene.write_text(text)
     (tmp_path / "part.msh").write_bytes((example_dir / "part.msh").read_bytes())
@@ -336,9 +334,7 @@ def test_region_without_material(tmp_path):
     mesh = box_mesh((2.0, 1.0, 1.0), (2, 1, 1))
     centroids = mesh.points[mesh.tets].mean(axis=1)
     regions = np.where(centroids[:, 0] < 1.0, 1, 2)
-    write_mesh(
-        tmp_path / "two.msh", mesh.replace(tet_regions=regions, region_names={"a": 1, "b": 2})
-    )
+    write_mesh(tmp_path / "two.msh", mesh.replace(tet_regions=regions, region_names={"a": 1, "b": 2}))
     scene = _write(
         tmp_path,
         """
@@ -360,9 +356,7 @@ def test_dynamic_pressure_schedule_in_time(example_dir, tmp_path):
     text = (example_dir / "scene.toml").read_text()
     text = text.replace('element = "tet10"', 'element = "tet4"')
     text = text.replace("pressure = 2.0e4 ", "times = [0.0, 0.02]\nvalues = [0.0, 2.0e4] ")
-    text = text.replace(
-        'kind = "static"', 'kind = "dynamic"\ndt = 0.01\nduration = 0.03\nlumped_mass = true'
-    )
+    text = text.replace('kind = "static"', 'kind = "dynamic"\ndt = 0.01\nduration = 0.03\nlumped_mass = true')
     text = text.replace("load_steps = 2", "")
     scene = tmp_path / "scene.toml"
     scene.write_text(text)

@@ -61,9 +61,7 @@ def test_gains():
     assert sofa_gain_to_si(2e-8, kind="integral") == pytest.approx(2.0)
     assert si_gain_to_sofa(200.0) == pytest.approx(2e-6)
     # ms scene: integral gain gets a further 1 / 1e-3 s
-    assert sofa_gain_to_si(1.0, kind="integral", dt=10.0, time_unit="ms") == pytest.approx(
-        1e8 / 1e-3 / 1e-3
-    )
+    assert sofa_gain_to_si(1.0, kind="integral", dt=10.0, time_unit="ms") == pytest.approx(1e8 / 1e-3 / 1e-3)
 
 
 def test_paper_parameters_si():
@@ -80,9 +78,7 @@ def test_paper_parameters_si():
     assert p.lambda_pa == 0.0
     assert p.spine_young_pa == pytest.approx(7.5e7)
     assert (p.n_actuator_tets, p.n_spine_tets, p.n_cavity_triangles) == (19466, 7648, 8056)
-    assert sorted(p.targets_m) == sorted(
-        [(0.0, sy * 0.015, sz * 0.010) for sy in (1, -1) for sz in (1, -1)]
-    )
+    assert sorted(p.targets_m) == sorted([(0.0, sy * 0.015, sz * 0.010) for sy in (1, -1) for sz in (1, -1)])
     assert PAPER.kp == 2e-6 and PAPER.ki == 2e-8 and PAPER.deadband == 0.05
     # dt = 0.005 doubles every pressure and gain
     p2 = paper_parameters_si(dt_scene=0.005)

@@ -160,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         out = getattr(args, "out", None) or getattr(args, "resume", None)
-        hint = f" Continue with: softquad {args.command} --resume {out}" if out else ""
+        cmd = args.command + (f" {args.name}" if args.command == "run" else "")
+        hint = f" Continue with: softquad {cmd} --resume {out}" if out else ""
         print(f"\nsoftquad: interrupted; results so far are on disk.{hint}", file=sys.stderr)
         return 130
 

@@ -163,13 +163,9 @@ def sofa_stress_to_pa(value, length_unit: str = "mm", mass_unit: str = "kg", tim
     return _out(np.asarray(value, dtype=float) * stress_factor(length_unit, mass_unit, time_unit))
 
 
-def pa_to_sofa_stress(
-    value_pa, length_unit: str = "mm", mass_unit: str = "kg", time_unit: str = "s"
-):
+def pa_to_sofa_stress(value_pa, length_unit: str = "mm", mass_unit: str = "kg", time_unit: str = "s"):
     """Pa -> scene stress (inverse of :func:`sofa_stress_to_pa`)."""
-    return _out(
-        np.asarray(value_pa, dtype=float) / stress_factor(length_unit, mass_unit, time_unit)
-    )
+    return _out(np.asarray(value_pa, dtype=float) / stress_factor(length_unit, mass_unit, time_unit))
 
 
 def sofa_pressure_to_pa(
@@ -180,10 +176,7 @@ def sofa_pressure_to_pa(
     ``pressure_pa = value / dt * stress_factor``; ``dt`` is the scene time step in scene time
     units. Example: 1.3 with dt = 0.01 in mm-kg-s -> 130 kPa = 1.3e5 Pa; with dt = 0.005 -> 2.6e5.
     """
-    return _out(
-        np.asarray(value, dtype=float)
-        * pressure_value_factor(dt, length_unit, mass_unit, time_unit)
-    )
+    return _out(np.asarray(value, dtype=float) * pressure_value_factor(dt, length_unit, mass_unit, time_unit))
 
 
 def pa_to_sofa_pressure(
@@ -195,8 +188,7 @@ def pa_to_sofa_pressure(
 ):
     """Physical pressure in Pa -> SurfacePressureConstraint value (inverse of the above)."""
     return _out(
-        np.asarray(value_pa, dtype=float)
-        / pressure_value_factor(dt, length_unit, mass_unit, time_unit)
+        np.asarray(value_pa, dtype=float) / pressure_value_factor(dt, length_unit, mass_unit, time_unit)
     )
 
 
@@ -236,9 +228,7 @@ def sofa_gain_to_si(
     ki = 2e-8 -> 2 Pa/(m s). The conversion is exact; it does not rescale anything for a different
     sampling interval (u_k is an increment per step, whatever the step).
     """
-    return _out(
-        np.asarray(gain, dtype=float) * _gain_factor(kind, dt, length_unit, mass_unit, time_unit)
-    )
+    return _out(np.asarray(gain, dtype=float) * _gain_factor(kind, dt, length_unit, mass_unit, time_unit))
 
 
 def si_gain_to_sofa(
@@ -250,9 +240,7 @@ def si_gain_to_sofa(
     time_unit: str = "s",
 ):
     """Inverse of :func:`sofa_gain_to_si`."""
-    return _out(
-        np.asarray(gain_si, dtype=float) / _gain_factor(kind, dt, length_unit, mass_unit, time_unit)
-    )
+    return _out(np.asarray(gain_si, dtype=float) / _gain_factor(kind, dt, length_unit, mass_unit, time_unit))
 
 
 def pi_ramp_steps(
@@ -423,9 +411,7 @@ class PaperParametersSI:
             ParameterRow("nu (TPU spine)", r.spine_poisson, "-", self.spine_poisson, "-"),
             ParameterRow("actuator tets", r.n_actuator_tets, "count", self.n_actuator_tets, "-"),
             ParameterRow("spine tets", r.n_spine_tets, "count", self.n_spine_tets, "-"),
-            ParameterRow(
-                "cavity triangles", r.n_cavity_triangles, "count", self.n_cavity_triangles, "-"
-            ),
+            ParameterRow("cavity triangles", r.n_cavity_triangles, "count", self.n_cavity_triangles, "-"),
             ParameterRow("dt (PI sampling)", self.control_dt_s, "s", self.control_dt_s, "s"),
         )
 

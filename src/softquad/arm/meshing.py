@@ -98,9 +98,7 @@ class ArmMeshes:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "counts", MappingProxyType(dict(self.counts)))
-        tip = np.array(
-            self.geometry.tip_point if self.tip_point is None else self.tip_point, dtype=float
-        )
+        tip = np.array(self.geometry.tip_point if self.tip_point is None else self.tip_point, dtype=float)
         tip.setflags(write=False)
         object.__setattr__(self, "tip_point", tip)
 
@@ -441,8 +439,7 @@ def _orient(points, tets, tri, name: str, toward_tet: bool) -> np.ndarray:
     found = ks[pos] == tk
     if not np.all(found):
         raise MeshError(
-            f"surface {name!r}: {np.count_nonzero(~found)} triangles are not faces of the "
-            "volume mesh"
+            f"surface {name!r}: {np.count_nonzero(~found)} triangles are not faces of the volume mesh"
         )
     opp = opposite.reshape(-1)[order[pos]]
     x = points[tri]
@@ -465,9 +462,7 @@ def check_closed_surface(tri: np.ndarray, name: str) -> None:
     if np.any(cf > 1):
         raise MeshError(f"surface {name!r} is not consistently oriented (a directed edge repeats)")
     if not np.array_equal(np.sort(fwd), np.sort(rev)):
-        raise MeshError(
-            f"surface {name!r} is not closed: some edges are not shared by exactly two triangles"
-        )
+        raise MeshError(f"surface {name!r} is not closed: some edges are not shared by exactly two triangles")
 
 
 def _sub_mesh(points, tets, keep_surfaces: dict[str, np.ndarray], node_sets, region, rid):
@@ -518,9 +513,7 @@ def _assemble(g: ArmGeometry, raw: _RawMesh, level: str, conforming: bool, order
     }
     if conforming:
         tets = np.vstack([act, spn])
-        regions = np.concatenate(
-            [np.full(len(act), ACTUATOR_REGION_ID), np.full(len(spn), SPINE_REGION_ID)]
-        )
+        regions = np.concatenate([np.full(len(act), ACTUATOR_REGION_ID), np.full(len(spn), SPINE_REGION_ID)])
         body = TetMesh(
             points=pts,
             tets=tets,

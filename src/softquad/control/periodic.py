@@ -90,9 +90,7 @@ class PeriodicController:
 
     def pressures(self, t) -> np.ndarray:
         """Vectorised :func:`periodic_pressures` with this controller's parameters."""
-        return periodic_pressures(
-            t, self.amplitude_pa, self.offset_pa, self.frequency_hz, self.phase
-        )
+        return periodic_pressures(t, self.amplitude_pa, self.offset_pa, self.frequency_hz, self.phase)
 
     def __call__(self, t: float, observation: Observation | None = None) -> np.ndarray:
         return self.pressures(float(t))

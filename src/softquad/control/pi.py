@@ -196,9 +196,7 @@ class PIPressureController:
         self._last_info: PIStepInfo | None = None
 
     @classmethod
-    def from_paper(
-        cls, target_offset_m, params=None, initial_pressures_pa=None
-    ) -> PIPressureController:
+    def from_paper(cls, target_offset_m, params=None, initial_pressures_pa=None) -> PIPressureController:
         """With the paper's gains, deadband and bounds (:meth:`PIParams.from_paper`)."""
         p = PIParams.from_paper(params)
         return cls(
@@ -235,9 +233,7 @@ class PIPressureController:
 
     def set_state(self, state: PIState) -> None:
         if not isinstance(state, PIState):
-            raise ControlError(
-                f"set_state: expected a PIState (from state()), got {type(state).__name__}."
-            )
+            raise ControlError(f"set_state: expected a PIState (from state()), got {type(state).__name__}.")
         self._state = state
         self._last_info = None
 

@@ -29,9 +29,7 @@ def _vector(value, n: int, name: str, owner: str = "Observation") -> np.ndarray:
     try:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ControlError(
-            f"{owner}: {name} must be a sequence of {n} numbers, got {value!r}."
-        ) from None
+        raise ControlError(f"{owner}: {name} must be a sequence of {n} numbers, got {value!r}.") from None
     if a.shape != (n,):
         raise ControlError(
             f"{owner}: {name} must have shape ({n},), got shape {a.shape}; pass one value per "
@@ -66,9 +64,7 @@ class Observation:
         if not math.isfinite(t):
             raise ControlError(f"Observation: time_s must be finite, got {self.time_s!r}.")
         object.__setattr__(self, "time_s", t)
-        object.__setattr__(
-            self, "tip_position_m", _vector(self.tip_position_m, 3, "tip_position_m")
-        )
+        object.__setattr__(self, "tip_position_m", _vector(self.tip_position_m, 3, "tip_position_m"))
         object.__setattr__(
             self, "tip_rest_position_m", _vector(self.tip_rest_position_m, 3, "tip_rest_position_m")
         )

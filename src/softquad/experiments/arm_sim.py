@@ -47,9 +47,7 @@ class ArmSimulation:
         """(n_arms, 3) tip displacement of each arm in its own frame (m)."""
         u = self.system.probes.displacements(state.positions - self.system.rest_positions)
         u = u[self._tip_rows]
-        return np.array(
-            [pl.to_arm_frame(d) for pl, d in zip(self.scene.placements, u, strict=True)]
-        )
+        return np.array([pl.to_arm_frame(d) for pl, d in zip(self.scene.placements, u, strict=True)])
 
     def observation(self, state: State, pressures: np.ndarray | None = None) -> Observation:
         d = self.tip_displacements(state)[0]

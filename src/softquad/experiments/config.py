@@ -40,7 +40,7 @@ class ExperimentConfig:
     periodic_dt_s: float = 0.1
     # PI experiment (paper eq. 4-12)
     quadrants: tuple[str, ...] = ("Q1", "Q2", "Q3", "Q4")
-    pi_fem_dt_s: float = 0.25  # FEM step; the controller runs every control step in between
+    pi_fem_dt_s: float = 1.0  # FEM step; the controller runs every control step in between
     pi_predictor: bool = True  # first-order tip prediction between FEM steps (pi_control.py)
     pi_max_time_s: float = 400.0
     pi_hold_s: float = 1.0
@@ -72,6 +72,8 @@ class ExperimentConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0):
                 bad(name, "must be a positive number")
+        if not (isinstance(self.checkpoint_every_steps, int) and self.checkpoint_every_steps >= 1):
+            bad("checkpoint_every_steps", "must be an integer >= 1")
         if self.pa_per_value is not None and not self.pa_per_value > 0:
             bad("pa_per_value", "must be > 0 Pa per scene value, or None to calibrate")
         unknown = [q for q in self.quadrants if q not in QUADRANT_TARGETS_M]

@@ -111,9 +111,7 @@ def run_pi_quadrant(
             P = np.zeros(4)
         else:
             e = info.error_m
-            row.update(
-                error_norm_m=info.error_norm_m, u_pa=info.u_pa, integral_m_s=info.integral_m_s
-            )
+            row.update(error_norm_m=info.error_norm_m, u_pa=info.u_pa, integral_m_s=info.integral_m_s)
             P = info.pressures_pa
         row.update({f"P{i + 1}_pa": P[i] for i in range(4)})
         row.update(tip_dx_m=d[0], tip_dy_m=d[1], tip_dz_m=d[2], ex_m=e[0], ey_m=e[1], ez_m=e[2])

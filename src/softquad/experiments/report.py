@@ -151,8 +151,7 @@ def write_report(out: Path, results: dict, asim, si) -> None:
     lines.append(f"| actuator tets | {PAPER.n_actuator_tets} | {counts['actuator_tets']} | mesh |")
     lines.append(f"| spine tets | {PAPER.n_spine_tets} | {counts['spine_tets']} | mesh |")
     lines.append(
-        f"| cavity wall triangles | {PAPER.n_cavity_triangles} | {counts['cavity_triangles']} "
-        "| mesh |"
+        f"| cavity wall triangles | {PAPER.n_cavity_triangles} | {counts['cavity_triangles']} | mesh |"
     )
     lines.append(
         f"| pressure scale (Pa per scene value) | not given (1e5 if dt = 0.01 s) | "
@@ -171,12 +170,8 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             f"| periodic: max tip \\|dY\\| | 5 cm | {_cm(per['max_abs_dy_m'])} | "
             f"{'fit (calibration)' if results['calibration'] else 'prediction'} |"
         )
-        lines.append(
-            f"| periodic: max tip \\|dX\\| | 1.8 cm | {_cm(per['max_abs_dx_m'])} | prediction |"
-        )
-        lines.append(
-            f"| periodic: max tip \\|dZ\\| | not given | {_cm(per['max_abs_dz_m'])} | prediction |"
-        )
+        lines.append(f"| periodic: max tip \\|dX\\| | 1.8 cm | {_cm(per['max_abs_dx_m'])} | prediction |")
+        lines.append(f"| periodic: max tip \\|dZ\\| | not given | {_cm(per['max_abs_dz_m'])} | prediction |")
     for q, s in pis.items():
         P = np.array(s["max_pressures_pa"]) / si.pa_per_value
         if s["converged"]:

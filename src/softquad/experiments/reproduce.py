@@ -123,9 +123,7 @@ def reproduce(
             config.calibration_target_m,
             progress=None
             if quiet
-            else (
-                lambda p, dy: print(f"  {p / 1e3:6.1f} kPa -> |dY| = {dy * 100:.2f} cm", flush=True)
-            ),
+            else (lambda p, dy: print(f"  {p / 1e3:6.1f} kPa -> |dY| = {dy * 100:.2f} cm", flush=True)),
         )
         calibration = asdict(cal)
         _write_json(cal_path, calibration)

@@ -84,11 +84,7 @@ class ReducedAssembler:
                 a = r1[:, :, None]
                 b = r1[:, None, :]
                 ww = w1[:, :, None] * w1[:, None, :]
-                src = (
-                    subset[:, None, None] * nd * nd
-                    + np.arange(nd)[:, None] * nd
-                    + np.arange(nd)[None, :]
-                )
+                src = subset[:, None, None] * nd * nd + np.arange(nd)[:, None] * nd + np.arange(nd)[None, :]
                 valid = (a >= 0) & (b >= 0)
                 a, b = np.broadcast_arrays(a, b)
             else:

@@ -48,6 +48,4 @@ except ImportError:  # pragma: no cover
 
 
 def element_hessians_fused(C: np.ndarray, G: np.ndarray, W: np.ndarray) -> np.ndarray:
-    return _element_hessians(
-        np.ascontiguousarray(C), np.ascontiguousarray(G), np.ascontiguousarray(W)
-    )
+    return _element_hessians(np.ascontiguousarray(C), np.ascontiguousarray(G), np.ascontiguousarray(W))

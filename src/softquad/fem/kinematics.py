@@ -73,9 +73,7 @@ def element_kinematics(
     # dN/dX = dN/dxi J^-1
     G = np.einsum("qak,eqkj->eqaj", dN, Jinv)
     W = qw[None, :] * detJ
-    return ElementKinematics(
-        nodes=np.ascontiguousarray(elements), grads=G, weights=W, shape_values=N
-    )
+    return ElementKinematics(nodes=np.ascontiguousarray(elements), grads=G, weights=W, shape_values=N)
 
 
 def deformation_gradients(x: np.ndarray, kin: ElementKinematics) -> np.ndarray:

@@ -72,8 +72,7 @@ def _finite_float(owner: str, name: str, value: object, unit: str) -> float:
         ) from None
     if not math.isfinite(out):
         raise MaterialError(
-            f"{owner}: {name} = {out}{' ' + unit if unit else ''} is not finite. "
-            f"Fix: pass a finite {name}."
+            f"{owner}: {name} = {out}{' ' + unit if unit else ''} is not finite. Fix: pass a finite {name}."
         )
     return out
 
@@ -112,9 +111,7 @@ def youngs_from_lame(mu: float, lam: float) -> tuple[float, float]:
     return mu * (3.0 * lam + 2.0 * mu) / (lam + mu), lam / (2.0 * (lam + mu))
 
 
-def _validate_lame(
-    owner: str, mu: object, lam: object, *, lam_nonnegative: bool
-) -> tuple[float, float]:
+def _validate_lame(owner: str, mu: object, lam: object, *, lam_nonnegative: bool) -> tuple[float, float]:
     mu = _finite_float(owner, "mu", mu, "Pa")
     lam = _finite_float(owner, "lam", lam, "Pa")
     if mu <= 0.0:
@@ -195,8 +192,7 @@ def as_deformation_gradients(F: np.ndarray) -> np.ndarray:
     F = np.asarray(F, dtype=np.float64)
     if F.ndim != 3 or F.shape[1:] != (3, 3):
         raise ValueError(
-            f"deformation gradients must have shape (q, 3, 3), got {F.shape}; "
-            "for a single F pass F[None]."
+            f"deformation gradients must have shape (q, 3, 3), got {F.shape}; for a single F pass F[None]."
         )
     return F
 

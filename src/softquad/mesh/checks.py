@@ -57,9 +57,7 @@ def tet_faces(tets: np.ndarray) -> np.ndarray:
 def boundary_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Faces that belong to exactly one tet: ((k, 3) outward-ordered corners, (k,) tet index)."""
     faces = tet_faces(tets).reshape(-1, 3)
-    _, inverse, counts = np.unique(
-        np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True
-    )
+    _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
     once = counts[inverse.reshape(-1)] == 1
     return faces[once], np.flatnonzero(once) // 4
 
@@ -94,9 +92,7 @@ def orient_boundary_surfaces(mesh: TetMesh) -> tuple[TetMesh, list[str]]:
         if wrong.any():
             tri = tri.copy()
             tri[wrong] = flip_triangles(tri[wrong])
-            report.append(
-                f"surface {name!r}: flipped {int(wrong.sum())} triangles to point out of the solid"
-            )
+            report.append(f"surface {name!r}: flipped {int(wrong.sum())} triangles to point out of the solid")
         surfaces[name] = tri
     return (mesh.replace(surfaces=surfaces) if report else mesh), report
 
@@ -229,9 +225,7 @@ def _drop_unused_nodes(mesh: TetMesh, report: list[str]) -> TetMesh:
     for name, nodes in mesh.node_sets.items():
         keep = used[nodes]
         if not keep.all():
-            report.append(
-                f"node set {name!r}: dropped {int((~keep).sum())} nodes not used by any tet"
-            )
+            report.append(f"node set {name!r}: dropped {int((~keep).sum())} nodes not used by any tet")
         node_sets[name] = new_index[nodes[keep]]
     # Surfaces are checked to be tet faces before this, so all their nodes are used.
     surfaces = {name: new_index[tri] for name, tri in mesh.surfaces.items()}
@@ -270,9 +264,7 @@ def _surface_edges(mesh: TetMesh, name: str) -> np.ndarray:
     tri = mesh.surfaces[name][:, :3]
     if len(tri) == 0:
         raise MeshError(f"surface {name!r} is empty: it has no triangles")
-    repeated = np.flatnonzero(
-        (tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2])
-    )
+    repeated = np.flatnonzero((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2]))
     if len(repeated):
         raise MeshError(
             f"surface {name!r} has triangles with a repeated node: triangles {_listing(repeated)}"
@@ -325,8 +317,7 @@ def check_closed_surface(mesh: TetMesh, name: str) -> None:
 # Degree-3 rule on the reference tet (Keast 5-point), barycentric points and weights that sum
 # to 1; det J of a 10-node tet is cubic, so this integrates its volume exactly.
 _KEAST5_POINTS = np.array(
-    [[0.25, 0.25, 0.25, 0.25]]
-    + [[0.5 if i == j else 1.0 / 6.0 for i in range(4)] for j in range(4)]
+    [[0.25, 0.25, 0.25, 0.25]] + [[0.5 if i == j else 1.0 / 6.0 for i in range(4)] for j in range(4)]
 )
 _KEAST5_WEIGHTS = np.array([-0.8, 0.45, 0.45, 0.45, 0.45])
 

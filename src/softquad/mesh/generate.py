@@ -238,9 +238,7 @@ def _spherical_rules(ri: float, ro: float, tol: float, planes: bool) -> dict[str
     return rules
 
 
-def thick_sphere_mesh(
-    inner_radius: float, outer_radius: float, mesh_size: float, order: int = 1
-) -> TetMesh:
+def thick_sphere_mesh(inner_radius: float, outer_radius: float, mesh_size: float, order: int = 1) -> TetMesh:
     """Hollow sphere centred at the origin; surfaces "inner" (cavity wall) and "outer"."""
     ri, ro = _radii(inner_radius, outer_radius)
     h = _positive("mesh_size", mesh_size)
@@ -264,9 +262,7 @@ def thick_sphere_octant(
     order = _check_order(order)
     with gmsh_session("thick_sphere_octant") as gmsh:
         occ = gmsh.model.occ
-        shell = _occ_volumes(
-            occ.cut([(3, occ.addSphere(0, 0, 0, ro))], [(3, occ.addSphere(0, 0, 0, ri))])
-        )
+        shell = _occ_volumes(occ.cut([(3, occ.addSphere(0, 0, 0, ro))], [(3, occ.addSphere(0, 0, 0, ri))]))
         box = occ.addBox(0, 0, 0, 2 * ro, 2 * ro, 2 * ro)
         vols = _occ_volumes(occ.intersect([(3, v) for v in shell], [(3, box)]))
         occ.synchronize()
@@ -282,9 +278,7 @@ def _cylinder_rules(ri: float, ro: float, length: float, tol: float, quarter: bo
     if quarter:
         rules["x0"] = lambda lo, hi: abs(lo[0]) < tol and abs(hi[0]) < tol
         rules["y0"] = lambda lo, hi: abs(lo[1]) < tol and abs(hi[1]) < tol
-    rules["inner"] = lambda lo, hi: (
-        np.max(np.abs(np.concatenate([lo, hi])[[0, 1, 3, 4]])) < (0.5 * (ri + ro))
-    )
+    rules["inner"] = lambda lo, hi: np.max(np.abs(np.concatenate([lo, hi])[[0, 1, 3, 4]])) < (0.5 * (ri + ro))
     rules["outer"] = lambda lo, hi: True
     return rules
 

@@ -33,9 +33,7 @@ _NODE_SET_PREFIX = "node_set:"  # field-data names of written node sets (avoids 
 
 def _unit_scale(unit: str) -> float:
     if unit not in UNITS:
-        raise MeshError(
-            f"unit must be one of {sorted(UNITS)} (coordinate unit of the file), got {unit!r}"
-        )
+        raise MeshError(f"unit must be one of {sorted(UNITS)} (coordinate unit of the file), got {unit!r}")
     return UNITS[unit]
 
 
@@ -173,9 +171,7 @@ def _groups(mesh: TetMesh) -> list[tuple[int, int, str | None, str, np.ndarray]]
     groups = []
     for rid in np.unique(mesh.tet_regions):
         cell_type = "tetra10" if mesh.is_quadratic else "tetra"
-        groups.append(
-            (3, int(rid), names.get(int(rid)), cell_type, mesh.tets[mesh.tet_regions == rid])
-        )
+        groups.append((3, int(rid), names.get(int(rid)), cell_type, mesh.tets[mesh.tet_regions == rid]))
     for i, (name, tri) in enumerate(mesh.surfaces.items()):
         if len(tri):
             groups.append((2, i + 1, name, "triangle6" if tri.shape[1] == 6 else "triangle", tri))
@@ -319,10 +315,7 @@ def _gmsh_elements(gmsh, dim: int, entity: int) -> list[np.ndarray]:
 def _physical_groups(gmsh, dim: int) -> list[tuple[str, int, list[int]]]:
     groups = []
     for _, tag in gmsh.model.getPhysicalGroups(dim):
-        name = (
-            gmsh.model.getPhysicalName(dim, tag)
-            or f"{('nodes', 'nodes', 'surface', 'region')[dim]}_{tag}"
-        )
+        name = gmsh.model.getPhysicalName(dim, tag) or f"{('nodes', 'nodes', 'surface', 'region')[dim]}_{tag}"
         groups.append((name, tag, list(gmsh.model.getEntitiesForPhysicalGroup(dim, tag))))
     return groups
 
@@ -380,9 +373,7 @@ def gmsh_model_to_tetmesh(fix_orientation: bool = True) -> TetMesh:
         for name, _, entities in _physical_groups(gmsh, dim):
             tags = [np.zeros(0, dtype=np.int64)]
             for ent in entities:  # nodes of the group's elements and nodes classified on it
-                tags += [
-                    np.asarray(t, dtype=np.int64) for t in gmsh.model.mesh.getElements(dim, ent)[2]
-                ]
+                tags += [np.asarray(t, dtype=np.int64) for t in gmsh.model.mesh.getElements(dim, ent)[2]]
                 tags.append(np.asarray(gmsh.model.mesh.getNodes(dim, ent)[0], dtype=np.int64))
             node_sets[name.removeprefix(_NODE_SET_PREFIX)] = row_of_tag[np.concatenate(tags)]
 

@@ -68,9 +68,7 @@ class TetMesh:
         for name, tri in self.surfaces.items():
             tri = np.ascontiguousarray(tri, dtype=np.int64)
             if tri.ndim != 2 or tri.shape[1] not in (3, 6):
-                raise MeshError(
-                    f"surface {name!r} must have shape (k, 3) or (k, 6), got {tri.shape}"
-                )
+                raise MeshError(f"surface {name!r} must have shape (k, 3) or (k, 6), got {tri.shape}")
             surfaces[name] = tri
         for arr in (points, tets, regions, *node_sets.values(), *surfaces.values()):
             arr.setflags(write=False)

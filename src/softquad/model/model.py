@@ -109,6 +109,17 @@ class Probe:
 
 
 @dataclass(frozen=True)
+class MappedSurface:
+    """A visual or collision surface (rest points in m, triangles) that follows `body`
+    barycentrically (SOFA's BarycentricMapping); written out beside the volume."""
+
+    name: str
+    body: str
+    points: np.ndarray
+    triangles: np.ndarray
+
+
+@dataclass(frozen=True)
 class Model:
     bodies: tuple[Body, ...]
     fixed: tuple[Fixed, ...] = ()
@@ -117,6 +128,7 @@ class Model:
     point_loads: tuple[PointLoad, ...] = ()
     point_masses: tuple[PointMass, ...] = ()
     probes: tuple[Probe, ...] = ()
+    mapped_surfaces: tuple[MappedSurface, ...] = ()
     gravity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rayleigh_mass: float = 0.0  # alpha (1/s): C = alpha M + beta K
     rayleigh_stiffness: float = 0.0  # beta (s)

@@ -22,10 +22,11 @@ from softquad.fem.kinematics import (
     nodal_forces,
 )
 from softquad.fem.locate import interpolation_weights
+from softquad.fem.mapping import BarycentricMapping
 from softquad.fem.mass import element_mass_matrices
 from softquad.model.model import Model
 from softquad.model.state import State
-from softquad.physics.pressure import CavitySurface, cavity_surface
+from softquad.physics.pressure import CavitySurface, cavity_surface, triangle_volumes
 
 
 @dataclass(frozen=True)
@@ -78,9 +79,33 @@ class System:
         blocks = {b.name: element_dofs(b.kinematics.nodes) for b in self.blocks}
         for c in self.cavities:
             blocks["cavity:" + c.name] = element_dofs(c.triangles)
+        # All cavity walls as one batch (one kernel call and one scatter per evaluation);
+        # each triangle is weighted by the pressure of its cavity.
+        self._walls = None
+        if self.cavities:
+            c0 = self.cavities[0]
+            tri = np.vstack([c.triangles for c in self.cavities])
+            if len({c.triangles.shape[1] for c in self.cavities}) == 1:
+                self._walls = CavitySurface("walls", tri, c0.N, c0.dxi, c0.deta, c0.w, 0.0)
+                self._wall_cavity = np.repeat(
+                    np.arange(len(self.cavities)), [len(c.triangles) for c in self.cavities]
+                )
+                self._rest_volumes = np.array([c.rest_volume for c in self.cavities])
+                blocks["cavity_walls"] = element_dofs(tri)
         self.assembler = ReducedAssembler(self.dofmap, blocks)
         self._mass()
         self.probes = self._probes()
+        self.mappings: dict[str, BarycentricMapping] = {
+            ms.name: BarycentricMapping.build(
+                self.model.body(ms.body).mesh.points,
+                self.model.body(ms.body).mesh.tets,
+                np.asarray(ms.points, float),
+                ms.triangles,
+                node_offset=self.body_offsets[ms.body],
+                n_nodes=self.n_nodes,
+            )
+            for ms in self.model.mapped_surfaces
+        }
 
     # ------------------------------------------------------------------ compile
     def _global_surface(self, body: str, surface: str) -> np.ndarray:
@@ -103,9 +128,7 @@ class System:
                 else:
                     sel = mesh.tet_regions == mesh.region_id(ma.region)
                     if np.any(assigned[sel] >= 0):
-                        raise SceneError(
-                            f"region {ma.region!r} of body {body.name!r} has two materials"
-                        )
+                        raise SceneError(f"region {ma.region!r} of body {body.name!r} has two materials")
                 assigned[sel] = k
             if np.any(assigned < 0):
                 names = {v: n for n, v in mesh.region_names.items()}
@@ -169,9 +192,7 @@ class System:
                 )
             masters, weights = idx[:, None] + mo, np.ones((len(q), 1))
         else:
-            nodes, weights = interpolation_weights(
-                master_mesh.points, master_mesh.tets, q, what="tied node"
-            )
+            nodes, weights = interpolation_weights(master_mesh.points, master_mesh.tets, q, what="tied node")
             masters = nodes + mo
         return SlaveRelation(s_nodes + self.body_offsets[tie.slave_body], masters, weights)
 
@@ -296,11 +317,16 @@ class System:
         return worst, where
 
     def cavity_volumes(self, x: np.ndarray) -> np.ndarray:
+        if self._walls is not None:
+            per_tri = triangle_volumes(x, self._walls)
+            return np.bincount(self._wall_cavity, per_tri, minlength=len(self.cavities))
         return np.array([c.volume(x) for c in self.cavities])
 
     def pressure(self, x: np.ndarray, pressures: np.ndarray, order: int):
         """Potential  -sum_c p_c (V_c - V0_c), its reduced gradient and Hessian data."""
         pressures = self.check_pressures(pressures)
+        if self._walls is not None:
+            return self._pressure_batched(x, pressures, order)
         energy = 0.0
         grad = np.zeros(self.dofmap.n_reduced) if order >= 1 else None
         hess = np.zeros(self.assembler.nnz) if order >= 2 else None
@@ -312,6 +338,21 @@ class System:
                 grad -= p * self.assembler.vector("cavity:" + c.name, c.gradient(x))
             if order >= 2:
                 hess -= p * self.assembler.matrix_data("cavity:" + c.name, c.hessian(x))
+        return energy, grad, hess
+
+    def _pressure_batched(self, x: np.ndarray, pressures: np.ndarray, order: int):
+        grad = np.zeros(self.dofmap.n_reduced) if order >= 1 else None
+        hess = np.zeros(self.assembler.nnz) if order >= 2 else None
+        if not np.any(pressures):
+            return 0.0, grad, hess
+        energy = -float(pressures @ (self.cavity_volumes(x) - self._rest_volumes))
+        w = -pressures[self._wall_cavity]  # per triangle
+        if order >= 1:
+            g = self._walls.gradient(x) * w[:, None, None]
+            grad = self.assembler.vector("cavity_walls", g)
+        if order >= 2:
+            H = self._walls.hessian(x) * w[:, None, None]
+            hess = self.assembler.matrix_data("cavity_walls", H)
         return energy, grad, hess
 
     def pressure_force_reduced(self, x: np.ndarray, pressures: np.ndarray) -> np.ndarray:

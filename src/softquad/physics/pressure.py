@@ -86,6 +86,11 @@ class CavitySurface:
         return H.reshape(k, 3 * nt, 3 * nt) / 3.0
 
 
+def triangle_volumes(x: np.ndarray, s: CavitySurface) -> np.ndarray:
+    """Each triangle's contribution 1/3 int x . n dA to the enclosed volume (k,)."""
+    return _volume(x, s)
+
+
 def _volume(x: np.ndarray, s: CavitySurface) -> np.ndarray:
     xt = x[s.triangles]
     X = np.einsum("qa,kai->kqi", s.N, xt)

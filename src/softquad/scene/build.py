@@ -25,6 +25,7 @@ from softquad.model.model import (
     Body,
     Cavity,
     Fixed,
+    MappedSurface,
     MaterialAssignment,
     Model,
     PointLoad,
@@ -175,6 +176,35 @@ def _probes(scene: Scene, mesh: TetMesh) -> tuple[Probe, ...]:
     return tuple(out)
 
 
+def _visuals(scene: Scene, mesh: TetMesh) -> tuple[MappedSurface, ...]:
+    import meshio
+
+    out = []
+    for v in scene.visuals:
+        try:
+            m = meshio.read(v.file)
+        except Exception as exc:  # meshio raises many types
+            raise SceneError(
+                f"{key_label(v.key + '.file')}: cannot read {v.file}: {exc}. Fix: give a triangle "
+                "surface mesh meshio reads (.stl, .obj, .vtu, .msh)"
+            ) from exc
+        tris = [c.data for c in m.cells if c.type == "triangle"]
+        if not tris:
+            raise SceneError(
+                f"{key_label(v.key + '.file')}: {v.file} has no triangles (cell types "
+                f"{sorted({c.type for c in m.cells})}). Fix: export the surface as triangles"
+            )
+        points = np.asarray(m.points[:, :3], dtype=float) * scene.mesh.scale
+        try:
+            locate_points(mesh.points, mesh.tets, points, what=f"visual {v.name!r} point")
+        except MeshError as exc:
+            raise SceneError(
+                f"{key_label(v.key + '.file')}: {exc}. Fix: the surface must lie in the body"
+            ) from exc
+        out.append(MappedSurface(v.name, BODY_NAME, points, np.vstack(tris)))
+    return tuple(out)
+
+
 def build_model(scene: Scene, mesh: TetMesh | None = None) -> BuiltScene:
     """Turn a validated Scene into a Model (and the pressure schedules to run it with)."""
     mesh = load_scene_mesh(scene) if mesh is None else mesh
@@ -192,9 +222,7 @@ def build_model(scene: Scene, mesh: TetMesh | None = None) -> BuiltScene:
         PointLoad(BODY_NAME, select_nodes(mesh, p, s), np.asarray(p.force, dtype=float))
         for p in scene.point_loads
     )
-    masses = tuple(
-        PointMass(BODY_NAME, select_nodes(mesh, p, s), p.mass) for p in scene.point_masses
-    )
+    masses = tuple(PointMass(BODY_NAME, select_nodes(mesh, p, s), p.mass) for p in scene.point_masses)
     model = Model(
         bodies=(Body(BODY_NAME, mesh, _materials(scene, mesh)),),
         fixed=fixed,
@@ -202,6 +230,7 @@ def build_model(scene: Scene, mesh: TetMesh | None = None) -> BuiltScene:
         point_loads=loads,
         point_masses=masses,
         probes=_probes(scene, mesh),
+        mapped_surfaces=_visuals(scene, mesh),
         gravity=np.asarray(scene.gravity.acceleration, dtype=float),
         rayleigh_mass=scene.solve.rayleigh_mass,
         rayleigh_stiffness=scene.solve.rayleigh_stiffness,

@@ -64,10 +64,7 @@ def static_pressures(built: BuiltScene, load_factor: float) -> np.ndarray:
     """Cavity pressures (Pa) at a static load factor s: a constant `pressure` is scaled by s
     (like gravity and loads); a `times`/`values` schedule is read with s as its time."""
     return np.array(
-        [
-            p.pressure * load_factor if p.pressure is not None else p.at(load_factor)
-            for p in built.pressures
-        ],
+        [p.pressure * load_factor if p.pressure is not None else p.at(load_factor) for p in built.pressures],
         dtype=float,
     )
 
@@ -94,15 +91,21 @@ class _Recorder:
             self.cavities_csv = (out / "cavities.csv").open("w", encoding="utf-8", newline="")
             self.cavities_csv.write(",".join(CAVITY_COLUMNS) + "\n")
         self.pvd = PvdWriter(out, basename="solution", rest_points_m=self.system.rest_positions)
+        # Mapped visual / collision surfaces, one series each, beside the volume's.
+        self.visual_pvds = {
+            name: (
+                m,
+                PvdWriter(out, basename=f"visual_{name}", rest_points_m=m.apply(self.system.rest_positions)),
+            )
+            for name, m in self.system.mappings.items()
+        }
 
     def record(self, t: float, state: State, pressures: np.ndarray, load_factor: float) -> None:
         u = state.positions - self.system.rest_positions
         d = self.system.probes.displacements(u) if self.probe_names else np.zeros((0, 3))
         v = self.system.cavity_volumes(state.positions)
         for name, row in zip(self.probe_names, d, strict=True):
-            self.probes_csv.write(
-                f"{_fmt(t)},{name},{_fmt(row[0])},{_fmt(row[1])},{_fmt(row[2])}\n"
-            )
+            self.probes_csv.write(f"{_fmt(t)},{name},{_fmt(row[0])},{_fmt(row[1])},{_fmt(row[2])}\n")
         self.probes_csv.flush()
         if self.cavities_csv is not None:
             for name, p, vol in zip(self.cavity_names, pressures, v, strict=True):
@@ -123,6 +126,8 @@ class _Recorder:
             cell_data={"region": self.mesh.tet_regions},
             field_data=field,
         )
+        for mapping, writer in self.visual_pvds.values():
+            writer.write_surface(t, mapping.apply(state.positions), mapping.triangles)
         self.times.append(t)
         self.disp.append(d)
         self.pressures.append(np.asarray(pressures, float))
@@ -236,9 +241,7 @@ def run_scene(
             "cavities": "cavities.csv" if system.cavities else None,
             "paraview": "solution.pvd",
         },
-        "time_column": (
-            "load factor k/load_steps (pseudo-time)" if scene.solve.kind == "static" else "s"
-        ),
+        "time_column": ("load factor k/load_steps (pseudo-time)" if scene.solve.kind == "static" else "s"),
     }
     _write_summary(out, summary)
     rec = _Recorder(out, built, sim)

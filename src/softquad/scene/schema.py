@@ -148,6 +148,15 @@ class ProbeSpec:
 
 
 @dataclass(frozen=True)
+class VisualSpec:
+    """A surface mesh file (visual or collision model) that follows the body barycentrically."""
+
+    key: str
+    name: str
+    file: Path  # absolute; coordinates in the mesh's unit
+
+
+@dataclass(frozen=True)
 class Scene:
     """A validated scene file. `path` is absolute; `text` is the file's content."""
 
@@ -162,6 +171,7 @@ class Scene:
     point_masses: tuple[PointMassSpec, ...] = ()
     solve: SolveSpec = SolveSpec()
     probes: tuple[ProbeSpec, ...] = ()
+    visuals: tuple[VisualSpec, ...] = ()
 
     @property
     def directory(self) -> Path:
@@ -254,9 +264,7 @@ def _positive(table: dict, name: str, where: str, unit: str, default: Any = ...)
 def _nonnegative(table: dict, name: str, where: str, unit: str, default: float) -> float:
     v = _number(table, name, where, unit, default)
     if v < 0:
-        raise _fail(
-            key_label(f"{where}.{name}"), f"must be >= 0 {unit}, got {v:g}", "use 0 or more"
-        )
+        raise _fail(key_label(f"{where}.{name}"), f"must be >= 0 {unit}, got {v:g}", "use 0 or more")
     return v
 
 
@@ -268,9 +276,7 @@ def _string(table: dict, name: str, where: str, default: Any = ...) -> str:
         return default
     v = table[name]
     if not isinstance(v, str) or not v:
-        raise _fail(
-            key_label(key), f"must be a non-empty string, got {v!r}", f'write {name} = "..."'
-        )
+        raise _fail(key_label(key), f"must be a non-empty string, got {v!r}", f'write {name} = "..."')
     return v
 
 
@@ -311,9 +317,7 @@ def _integer(table: dict, name: str, where: str, minimum: int, default: int) -> 
     if isinstance(v, bool) or not isinstance(v, int):
         raise _fail(key_label(key), f"must be an integer, got {v!r}", f"write {name} = {default}")
     if v < minimum:
-        raise _fail(
-            key_label(key), f"must be >= {minimum}, got {v}", f"use {name} = {minimum} or more"
-        )
+        raise _fail(key_label(key), f"must be >= {minimum}, got {v}", f"use {name} = {minimum} or more")
     return v
 
 
@@ -335,15 +339,14 @@ _TOP = (
     "point_mass",
     "solve",
     "probe",
+    "visual",
 )
 
 
 def _mesh(doc: dict, base: Path) -> MeshSpec:
     t = _table(doc, "mesh")
     if t is None:
-        raise _fail(
-            "mesh", "the scene has no [mesh] table", '''add [mesh] with file = "part.msh"'''
-        )
+        raise _fail("mesh", "the scene has no [mesh] table", '''add [mesh] with file = "part.msh"''')
     _check_keys(t, ("file", "unit", "element"), "mesh")
     f = Path(_string(t, "file", "mesh")).expanduser()
     path = (f if f.is_absolute() else base / f).resolve()
@@ -351,8 +354,7 @@ def _mesh(doc: dict, base: Path) -> MeshSpec:
         raise _fail(
             "mesh.file",
             f"mesh file not found: {path}",
-            "give the path of a .msh, .vtu or .vtk file, relative to the scene file's folder "
-            f"({base})",
+            f"give the path of a .msh, .vtu or .vtk file, relative to the scene file's folder ({base})",
         )
     unit = _choice(t, "unit", "mesh", tuple(UNITS), "m")
     element = _choice(t, "element", "mesh", ELEMENTS, None)
@@ -441,9 +443,7 @@ def _fixed(where: str, t: dict) -> FixedSpec:
             'write components = ["x", "z"]',
         )
     disp = _vector(t, "displacement", where, 3, "m", None)
-    return FixedSpec(
-        **sel, components=tuple(sorted(COMPONENTS[c] for c in comps)), displacement=disp
-    )
+    return FixedSpec(**sel, components=tuple(sorted(COMPONENTS[c] for c in comps)), displacement=disp)
 
 
 def _point_load(where: str, t: dict) -> PointLoadSpec:
@@ -560,6 +560,19 @@ def _probe(where: str, t: dict) -> ProbeSpec:
     return ProbeSpec(where, name, _vector(t, "point", where, 3, "mesh unit"))
 
 
+def _visual(where: str, t: dict, base: Path) -> VisualSpec:
+    _check_keys(t, ("name", "file"), where)
+    name = _string(t, "name", where)
+    f = (base / _string(t, "file", where)).resolve()
+    if not f.is_file():
+        raise _fail(
+            key_label(f"{where}.file"),
+            f"surface mesh file {f} does not exist",
+            "give a path relative to the scene file (any triangle mesh meshio reads: .stl, .obj, .vtu, .msh)",
+        )
+    return VisualSpec(where, name, f)
+
+
 def _unique(items, attr: str, what: str) -> None:
     seen: dict[str, str] = {}
     for it in items:
@@ -592,6 +605,8 @@ def parse_scene(doc: dict, path: str | Path, text: str = "") -> Scene:
     _unique(pressures, "surface", "pressure surface")
     probes = tuple(_probe(w, t) for w, t in _tables(doc, "probe"))
     _unique(probes, "name", "probe name")
+    visuals = tuple(_visual(w, t, path.parent) for w, t in _tables(doc, "visual"))
+    _unique(visuals, "name", "visual name")
     return Scene(
         path=path,
         text=text,
@@ -604,6 +619,7 @@ def parse_scene(doc: dict, path: str | Path, text: str = "") -> Scene:
         point_masses=tuple(_point_mass(w, t) for w, t in _tables(doc, "point_mass")),
         solve=_solve(doc),
         probes=probes,
+        visuals=visuals,
     )
 
 
@@ -614,8 +630,7 @@ def load_scene(path: str | Path) -> Scene:
     if not p.is_file():
         what = "is a directory" if p.is_dir() else "does not exist"
         raise SceneError(
-            f"scene file {absolute} {what}. Fix: give the path of a .toml scene file "
-            f"(cwd is {Path.cwd()})"
+            f"scene file {absolute} {what}. Fix: give the path of a .toml scene file (cwd is {Path.cwd()})"
         )
     text = p.read_text(encoding="utf-8")
     try:

@@ -54,8 +54,8 @@ class Simulator:
         softquad.solvers.newton.HESSIAN_MODES); project=True is shorthand for "projected"."""
         if project is not None and hessian is None:
             hessian = "projected" if project else "exact"
-        configure_threads()
         self.system = model if isinstance(model, System) else System(model)
+        configure_threads(self.system.dofmap.n_reduced)
         self.linear = make_linear_solver(self.system.assembler, linear_solver)
         self.newton = newton or NewtonOptions()
         if hessian is not None:
@@ -219,11 +219,7 @@ class Simulator:
         # back to the projected one (which SOFA cannot do: it would diverge).
         _, g_el, K = sys_.elastic(x0, 2, project=False)
         f_ext = sys_.dofmap.restrict(sys_.external_force_full(control.load_factor))
-        f = (
-            -g_el
-            + f_ext
-            + sys_.pressure_force_reduced(x0, control.load_factor * control.cavity_pressures)
-        )
+        f = -g_el + f_ext + sys_.pressure_force_reduced(x0, control.load_factor * control.cavity_pressures)
         M = self._mass
         t1 = time.perf_counter()
         A = (1 + h * rM) * sys_.mass_data + h * (h + rK) * K
@@ -242,9 +238,7 @@ class Simulator:
             try:
                 self.linear.factor(A)
             except NotPositiveDefinite:
-                raise ConvergenceError(
-                    f"{where}: the linearised system is singular; {hint}"
-                ) from None
+                raise ConvergenceError(f"{where}: the linearised system is singular; {hint}") from None
         t2 = time.perf_counter()
         Kv = sys_.assembler.csr(K) @ v0
         rhs = h * (f - (h + rK) * Kv - rM * (M @ v0))

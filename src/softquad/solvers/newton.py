@@ -69,9 +69,7 @@ def minimize(
     st = NewtonStats()
     first_mode = HESSIAN_MODES.index(opt.hessian) if opt.hessian in HESSIAN_MODES else None
     if first_mode is None:
-        raise ValueError(
-            f"NewtonOptions.hessian must be one of {HESSIAN_MODES}, got {opt.hessian!r}"
-        )
+        raise ValueError(f"NewtonOptions.hessian must be one of {HESSIAN_MODES}, got {opt.hessian!r}")
     first_mode = HESSIAN_MODES[first_mode]
     u = u0.copy()
     t0 = time.perf_counter()

@@ -359,8 +359,7 @@ def _face_scalars(scalars, points_m, rest_points_m, tri):
     if len(s) == len(tri):
         return s, None
     raise ValueError(
-        f"scalars must have one value per node ({len(points_m)}) or per triangle ({len(tri)}), "
-        f"got {len(s)}"
+        f"scalars must have one value per node ({len(points_m)}) or per triangle ({len(tri)}), got {len(s)}"
     )
 
 
@@ -447,9 +446,7 @@ def render_arm(
     allpts = [xm[np.unique(tri)]] if len(tri) else [xm]
     if rest is not None:
         rm = rest * 1e3
-        ghost = Poly3DCollection(
-            rm[tri], facecolors=(0.6, 0.6, 0.6, 0.15), edgecolors="none", linewidths=0
-        )
+        ghost = Poly3DCollection(rm[tri], facecolors=(0.6, 0.6, 0.6, 0.15), edgecolors="none", linewidths=0)
         ax.add_collection3d(ghost)
         allpts.append(rm[np.unique(tri)] if len(tri) else rm)
     coll = Poly3DCollection(v, facecolors=colors, edgecolors="none", linewidths=0)
@@ -497,9 +494,7 @@ def _draw_projection(ax, xm, tri, values, norm, cmap, a, b, depth_axis, depth_si
     colors = _face_colors(values, _shade(normals, light), cmap, norm)
     order = np.argsort(depth_sign * v[:, :, depth_axis].mean(axis=1), kind="stable")
     ax.add_collection(
-        PolyCollection(
-            v[order][:, :, [a, b]], facecolors=colors[order], edgecolors="none", linewidths=0
-        )
+        PolyCollection(v[order][:, :, [a, b]], facecolors=colors[order], edgecolors="none", linewidths=0)
     )
     used = np.unique(tri)
     pts = xm[used] if rest_m is None else np.concatenate([xm[used], rest_m[used]])
@@ -557,9 +552,7 @@ def render_arm_views(
     ax_side.set_title("side view (x-z)")
     if values is not None:
         sm = ScalarMappable(norm=norm, cmap=cmap)
-        fig.colorbar(
-            sm, ax=[ax_top, ax_side], shrink=0.8, label=scalar_label or auto_label or "value"
-        )
+        fig.colorbar(sm, ax=[ax_top, ax_side], shrink=0.8, label=scalar_label or auto_label or "value")
     if title:
         fig.suptitle(title)
     return _save(fig, path)

@@ -57,8 +57,7 @@ def _as_cells(cells, n_points: int, types: Mapping[int, str], what: str) -> tupl
     c = c.astype(np.int64, copy=False)
     if c.size and (c.min() < 0 or c.max() >= n_points):
         raise ValueError(
-            f"{what} node indices must lie in [0, {n_points - 1}], "
-            f"found range [{c.min()}, {c.max()}]"
+            f"{what} node indices must lie in [0, {n_points - 1}], found range [{c.min()}, {c.max()}]"
         )
     return types[c.shape[1]], c
 
@@ -68,9 +67,7 @@ def _point_data(point_data: Mapping | None, n: int) -> dict[str, np.ndarray]:
     for name, val in (point_data or {}).items():
         arr = np.asarray(val)
         if arr.shape[:1] != (n,):
-            raise ValueError(
-                f"point data {name!r} must have {n} rows (one per node), got {arr.shape}"
-            )
+            raise ValueError(f"point data {name!r} must have {n} rows (one per node), got {arr.shape}")
         out[str(name)] = arr
     return out
 
@@ -80,9 +77,7 @@ def _cell_data(cell_data: Mapping | None, m: int) -> dict[str, list[np.ndarray]]
     for name, val in (cell_data or {}).items():
         arr = np.asarray(val)
         if arr.shape[:1] != (m,):
-            raise ValueError(
-                f"cell data {name!r} must have {m} rows (one per cell), got {arr.shape}"
-            )
+            raise ValueError(f"cell data {name!r} must have {m} rows (one per cell), got {arr.shape}")
         if arr.dtype == np.bool_:
             arr = arr.astype(np.int8)
         out[str(name)] = [arr]
@@ -292,6 +287,17 @@ class PvdWriter:
         return f"{self.basename}_{index:0{self.digits}d}.vtu"
 
     # ------------------------------------------------------------------ writing
+    def write_surface(
+        self,
+        time_s: float,
+        points_m,
+        triangles,
+        point_data: Mapping[str, np.ndarray] | None = None,
+        field_data: Mapping[str, float | np.ndarray] | None = None,
+    ) -> Path:
+        """Like `write`, for a triangle surface (a mapped visual or collision mesh)."""
+        return self.write(time_s, points_m, triangles, point_data, None, field_data, surface=True)
+
     def write(
         self,
         time_s: float,
@@ -300,6 +306,7 @@ class PvdWriter:
         point_data: Mapping[str, np.ndarray] | None = None,
         cell_data: Mapping[str, np.ndarray] | None = None,
         field_data: Mapping[str, float | np.ndarray] | None = None,
+        surface: bool = False,
     ) -> Path:
         """Write one step (deformed `points_m`) and rewrite the PVD. Returns the VTU path."""
         t = float(time_s)
@@ -321,8 +328,7 @@ class PvdWriter:
                 )
             if self.rest_points_m.shape != pts.shape:
                 raise ValueError(
-                    f"rest_points_m has shape {self.rest_points_m.shape} but points_m has "
-                    f"{pts.shape}"
+                    f"rest_points_m has shape {self.rest_points_m.shape} but points_m has {pts.shape}"
                 )
             pdata["displacement_m"] = pts - self.rest_points_m
         disp = np.asarray(pdata["displacement_m"])
@@ -331,7 +337,8 @@ class PvdWriter:
         fdata = dict(field_data or {})
         fdata.setdefault("time_s", t)
         name = self.vtu_name(self._next_index)
-        path = write_vtu(self.directory / name, pts, tets, pdata, cell_data, fdata)
+        writer = write_surface_vtu if surface else write_vtu
+        path = writer(self.directory / name, pts, tets, pdata, cell_data, fdata)
         self._entries.append((t, name))
         self._next_index += 1
         write_pvd(self.pvd_path, self._entries)

@@ -1,0 +1,103 @@
+"""Benchmark: one converged implicit Euler step of the PMSQ arm (gravity + cavity pressure).
+
+    python benchmarks/bench_step.py                 # coarse and paper arm, PARDISO and SciPy
+    python benchmarks/bench_step.py --case paper --solver scipy
+
+Each case runs in its own process (clean peak memory). The scenario is the periodic
+experiment's: the arm in equilibrium under gravity with 20 kPa in cavities 2 and 4, then steps of
+dt = 0.01 s while that pressure rises by 1 kPa per step (a quasi-static load change, as in
+the paper's experiments). Reported: ms per step, Newton iterations per step, the split into
+assembly / factorisation / solve, and the peak resident memory of the process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+
+CASES = {"coarse": "coarse", "paper": "paper"}
+
+
+def run_case(level: str, solver: str, steps: int) -> dict:
+    import numpy as np
+
+    from softquad.experiments.arm_sim import ArmSimulation
+    from softquad.experiments.config import ExperimentConfig
+
+    t0 = time.perf_counter()
+    asim = ArmSimulation(ExperimentConfig(level=level, linear_solver=solver))
+    setup = time.perf_counter() - t0
+    p = np.array([0.0, 20e3, 0.0, 20e3])
+    state = asim.equilibrium(p, load_steps=2)
+    # Warm-up step (numba compilation, PARDISO analysis), not timed.
+    state, _ = asim.step(state, p + [0, 1e3, 0, 1e3], 0.01)
+    rows = []
+    for k in range(steps):
+        pk = p + (k + 2) * np.array([0, 1e3, 0, 1e3])
+        t = time.perf_counter()
+        state, st = asim.step(state, pk, 0.01)
+        rows.append((time.perf_counter() - t, st.iterations, st.assembly_s, st.factor_s, st.solve_s))
+    a = np.array(rows)
+    c = asim.scene.meshes.counts
+    return {
+        "level": level,
+        "solver": asim.sim.linear.name,
+        "tets": c["actuator_tets"] + c["spine_tets"],
+        "unknowns": asim.system.dofmap.n_reduced,
+        "nnz": asim.system.assembler.nnz,
+        "setup_s": setup,
+        "ms_per_step": 1e3 * a[:, 0].mean(),
+        "newton_iterations_per_step": a[:, 1].mean(),
+        "ms_per_iteration": 1e3 * a[:, 0].sum() / a[:, 1].sum(),
+        "assembly_ms_per_step": 1e3 * a[:, 2].mean(),
+        "factor_ms_per_step": 1e3 * a[:, 3].mean(),
+        "solve_ms_per_step": 1e3 * a[:, 4].mean(),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "steps": steps,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--case", choices=list(CASES), default=None)
+    ap.add_argument("--solver", default=None, help="pardiso | scipy")
+    ap.add_argument("--steps", type=int, default=5)
+    args = ap.parse_args()
+    if args.case:
+        print(json.dumps(run_case(CASES[args.case], args.solver, args.steps)))
+        return
+    print(
+        f"# {platform.machine()} {platform.processor()}, Python {platform.python_version()}, "
+        f"{time.strftime('%Y-%m-%d')}"
+    )
+    print(
+        "| arm mesh | tets | unknowns | solver | ms/step | Newton it/step | ms/iteration | "
+        "assembly ms | factor ms | solve ms | peak RSS MB |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for case in CASES:
+        for solver in ("pardiso", "scipy"):
+            out = subprocess.run(
+                [sys.executable, __file__, "--case", case, "--solver", solver, "--steps", str(args.steps)],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            print(
+                f"| {r['level']} | {r['tets']} | {r['unknowns']} | {r['solver']} | "
+                f"{r['ms_per_step']:.0f} | {r['newton_iterations_per_step']:.1f} | "
+                f"{r['ms_per_iteration']:.0f} | {r['assembly_ms_per_step']:.0f} | "
+                f"{r['factor_ms_per_step']:.0f} | {r['solve_ms_per_step']:.0f} | "
+                f"{r['peak_rss_mb']:.0f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
