@@ -3,8 +3,9 @@
 design.md: on 2 cores, competing OpenBLAS (NumPy, SciPy) and MKL pools made solves 2-10x
 slower; NumPy/SciPy here only run small batched kernels, where threads do not pay. Measured on
 the coarse arm (3.3k unknowns): a step took 0.27 s with MKL and numba on one thread and 0.56 s
-with two each (the pools spin-wait against each other). Systems below SMALL_SYSTEM unknowns
-therefore run single-threaded; larger ones give MKL and numba all cores.
+with two each (the pools spin-wait against each other), and on the paper-size arm (18.7k
+unknowns) two threads gave no gain either (0.89 s against 0.75 s per step). Systems below
+SMALL_SYSTEM unknowns therefore run single-threaded; larger ones give MKL and numba all cores.
 SOFTQUAD_KEEP_THREADS=1 leaves every pool alone.
 """
 
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import os
 
-SMALL_SYSTEM = 20_000
+SMALL_SYSTEM = 1_000_000
 _limiter = None
 
 

@@ -25,7 +25,8 @@ def _expanded_entries(dofs: np.ndarray, T: sp.csr_matrix):
     lidx = np.arange(L)
     valid = lidx[None, None, :] < counts[..., None]
     pos = np.where(valid, start[..., None] + lidx, 0)
-    red = np.where(valid, T.indices[pos] if T.nnz else 0, -1)
+    # int64: keys a * n + b overflow int32 (SciPy's index type) beyond ~46k unknowns.
+    red = np.where(valid, T.indices[pos].astype(np.int64) if T.nnz else 0, -1).astype(np.int64)
     w = np.where(valid, T.data[pos] if T.nnz else 0.0, 0.0)
     return red, w
 

@@ -69,20 +69,23 @@ class CavitySurface:
         """d2V/dx2 per triangle: (k, 3 nt, 3 nt) (symmetric)."""
         xt = x[self.triangles]
         k, nt, _ = xt.shape
-        X = _skew(np.einsum("qa,kai->kqi", self.N, xt))
-        Xs = _skew(np.einsum("qa,kai->kqi", self.dxi, xt))
-        Xt = _skew(np.einsum("qa,kai->kqi", self.deta, xt))
+        X = np.einsum("qa,kai->kqi", self.N, xt)
+        Xs = np.einsum("qa,kai->kqi", self.dxi, xt)
+        Xt = np.einsum("qa,kai->kqi", self.deta, xt)
         N, A, B, w = self.N, self.dxi, self.deta, self.w
-        # H_ab = 1/3 sum_q w [ N_a (B_b [x_xi] - A_b [x_eta]) + A_a (N_b [x_eta] - B_b [x])
-        #                     + B_a (A_b [x] - N_b [x_xi]) ]
-        H = (
-            np.einsum("q,qa,qb,kqij->kaibj", w, N, B, Xs)
-            - np.einsum("q,qa,qb,kqij->kaibj", w, N, A, Xt)
-            + np.einsum("q,qa,qb,kqij->kaibj", w, A, N, Xt)
-            - np.einsum("q,qa,qb,kqij->kaibj", w, A, B, X)
-            + np.einsum("q,qa,qb,kqij->kaibj", w, B, A, X)
-            - np.einsum("q,qa,qb,kqij->kaibj", w, B, N, Xs)
+        # Second derivative of the triple product x . (x_xi x x_eta):
+        #   H_ab = 1/3 sum_q w [v_ab]x,  v_ab = (N_a B_b - B_a N_b) x_xi + (A_a N_b - N_a A_b) x_eta
+        #                                      + (B_a A_b - A_a B_b) x
+        # (antisymmetric coefficients, so H_ab^T = H_ba and H is symmetric).
+        c1 = w[:, None, None] * (N[:, :, None] * B[:, None, :] - B[:, :, None] * N[:, None, :])
+        c2 = w[:, None, None] * (A[:, :, None] * N[:, None, :] - N[:, :, None] * A[:, None, :])
+        c3 = w[:, None, None] * (B[:, :, None] * A[:, None, :] - A[:, :, None] * B[:, None, :])
+        v = (
+            np.einsum("qab,kqi->kabi", c1, Xs)
+            + np.einsum("qab,kqi->kabi", c2, Xt)
+            + np.einsum("qab,kqi->kabi", c3, X)
         )
+        H = np.transpose(_skew(v), (0, 1, 3, 2, 4))  # (k, a, i, b, j)
         return H.reshape(k, 3 * nt, 3 * nt) / 3.0
 
 

@@ -67,13 +67,14 @@ def minimize(
 ) -> tuple[np.ndarray, NewtonStats]:
     opt = options or NewtonOptions()
     st = NewtonStats()
-    first_mode = HESSIAN_MODES.index(opt.hessian) if opt.hessian in HESSIAN_MODES else None
-    if first_mode is None:
-        raise ValueError(f"NewtonOptions.hessian must be one of {HESSIAN_MODES}, got {opt.hessian!r}")
-    first_mode = HESSIAN_MODES[first_mode]
+    first_mode = opt.hessian
+    if first_mode not in HESSIAN_MODES:
+        raise ValueError(f"NewtonOptions.hessian must be one of {HESSIAN_MODES}, got {first_mode!r}")
     u = u0.copy()
     t0 = time.perf_counter()
-    E, g, H = objective(u, 2, first_mode)
+    # The Hessian is assembled only once the gradient shows it is needed: the last
+    # evaluation of a converged step is gradient-only (saves one of ~3 assemblies per step).
+    E, g, _ = objective(u, 1, first_mode)
     st.assembly_s += time.perf_counter() - t0
     if not np.isfinite(E):
         raise ConvergenceError(
@@ -95,6 +96,9 @@ def minimize(
             return u, st
         if it == opt.max_iterations:
             break
+        t1 = time.perf_counter()
+        H = objective(u, 2, first_mode)[2]
+        st.assembly_s += time.perf_counter() - t1
         d, slope = _newton_direction(objective, u, g, H, first_mode, linear_solver, st)
         if d is None:
             raise ConvergenceError(
@@ -122,7 +126,7 @@ def minimize(
                 "load steps, or a finer mesh. " + (diagnose(u) if diagnose else "")
             )
         u = u + alpha * d
-        E, g, H = objective(u, 2, first_mode)
+        E, g, _ = objective(u, 1, first_mode)
         st.assembly_s += time.perf_counter() - t3
         if alpha * float(np.abs(d).max(initial=0.0)) <= opt.xtol * length_scale:
             # The update is at the round-off level of the coordinates: the residual cannot
