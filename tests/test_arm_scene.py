@@ -132,6 +132,23 @@ def test_tied_spine_matches_conforming_mesh_on_coarse(coarse):
     assert cos > 0.999
 
 
+@pytest.mark.slow
+def test_tied_spine_matches_conforming_mesh_with_quadratic_tets():
+    """The accuracy statement: with 10-node tets both discretisations are close to mesh
+    convergence (measured on this geometry: coarse tet10 conforming 3.669 mm sag / 17.44 mm
+    lateral, tied 3.655 / 17.43, medium tet10 conforming 3.694 / 17.84, against tet4 paper-level
+    3.23-3.50 / 14.0-15.2), so the tie and the conforming mesh must agree to 1 %."""
+    out = {}
+    for conforming in (False, True):
+        a = ArmSimulation(ExperimentConfig(level="coarse", conforming=conforming, order=2))
+        g = a.equilibrium(np.zeros(4))
+        lat = a.equilibrium(_pressures(LEFT_CAVITIES, P_LATERAL), initial=g)
+        out[conforming] = (a.tip_displacements(g)[0], a.tip_displacements(lat)[0])
+    for k in range(2):
+        tied, conf = out[False][k], out[True][k]
+        assert np.linalg.norm(tied - conf) < 0.01 * np.linalg.norm(conf)
+
+
 # ---------------------------------------------------------------------------- 3. four arms
 def test_four_arm_scene_layout():
     scene = build_arm_scene(level="tiny", n_arms=4)

@@ -18,6 +18,9 @@ from softquad.errors import SoftquadError
 
 
 def _experiment_args(p: argparse.ArgumentParser) -> None:
+    from softquad.experiments.config import ExperimentConfig
+
+    d = ExperimentConfig()  # the defaults live in one place: the config
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>)")
     p.add_argument(
         "--resume",
@@ -26,69 +29,80 @@ def _experiment_args(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="continue the interrupted run in DIR (its config.json is used)",
     )
-    p.add_argument(
-        "--level", default="coarse", help="arm mesh level: tiny | coarse (default) | medium | paper"
-    )
-    p.add_argument("--materials", default="paper", help="paper (default) | physical")
-    p.add_argument(
-        "--order",
-        type=int,
-        default=1,
-        choices=(1, 2),
-        help="1: 4-node tets (default), 2: 10-node tets",
-    )
+    p.add_argument("--level", help=f"arm mesh level: tiny | coarse | medium | paper ({d.level})")
+    p.add_argument("--materials", help=f"material preset: paper | physical ({d.materials})")
+    p.add_argument("--order", type=int, choices=(1, 2), help=f"1: 4-node tets, 2: 10-node tets ({d.order})")
     p.add_argument(
         "--arms",
         type=int,
-        default=1,
         choices=(1, 4),
-        help="1 arm (default) or the 4-arm quadrotor scene",
+        dest="n_arms",
+        help=f"1 arm or the 4-arm quadrotor scene ({d.n_arms})",
     )
     p.add_argument(
         "--conforming",
         action="store_true",
+        default=None,
         help="one conforming mesh instead of the tie-coupled spine and actuator",
     )
     p.add_argument(
         "--pressure-scale",
         type=float,
-        default=None,
+        dest="pa_per_value",
         metavar="PA_PER_VALUE",
         help="Pa per SOFA scene pressure value (default: calibrate to the paper's 5 cm)",
     )
-    p.add_argument("--periods", type=float, default=1.0, help="periodic: number of periods")
-    p.add_argument("--periodic-dt", type=float, default=0.1, help="periodic: time step (s)")
+    p.add_argument(
+        "--periods",
+        type=float,
+        dest="periodic_periods",
+        help=f"periodic: number of periods ({d.periodic_periods})",
+    )
+    p.add_argument(
+        "--periodic-dt",
+        type=float,
+        dest="periodic_dt_s",
+        help=f"periodic: time step in s ({d.periodic_dt_s})",
+    )
     p.add_argument(
         "--pi-fem-dt",
         type=float,
-        default=0.25,
-        help="PI: FEM time step (s); the controller runs every control step",
+        dest="pi_fem_dt_s",
+        help=f"PI: FEM time step in s; the controller runs every control step ({d.pi_fem_dt_s})",
     )
     p.add_argument(
-        "--pi-max-time", type=float, default=400.0, help="PI: simulated time limit per quadrant (s)"
+        "--pi-max-time",
+        type=float,
+        dest="pi_max_time_s",
+        help=f"PI: simulated time limit per quadrant in s ({d.pi_max_time_s})",
     )
-    p.add_argument("--quadrants", default="Q1,Q2,Q3,Q4", help="PI: comma-separated quadrants")
-    p.add_argument("--linear-solver", default=None, help="pardiso | scipy (default: best)")
+    p.add_argument("--quadrants", help=f"PI: comma-separated quadrants ({','.join(d.quadrants)})")
+    p.add_argument("--linear-solver", help="pardiso | scipy (default: the best available)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+
+
+_CONFIG_ARGS = (
+    "level",
+    "materials",
+    "order",
+    "n_arms",
+    "conforming",
+    "linear_solver",
+    "pa_per_value",
+    "periodic_periods",
+    "periodic_dt_s",
+    "pi_fem_dt_s",
+    "pi_max_time_s",
+)
 
 
 def _config(args):
     from softquad.experiments.config import ExperimentConfig
 
-    return ExperimentConfig(
-        level=args.level,
-        materials=args.materials,
-        order=args.order,
-        n_arms=args.arms,
-        conforming=args.conforming,
-        linear_solver=args.linear_solver,
-        pa_per_value=args.pressure_scale,
-        periodic_periods=args.periods,
-        periodic_dt_s=args.periodic_dt,
-        pi_fem_dt_s=args.pi_fem_dt,
-        pi_max_time_s=args.pi_max_time,
-        quadrants=tuple(q.strip() for q in args.quadrants.split(",") if q.strip()),
-    )
+    changes = {k: getattr(args, k) for k in _CONFIG_ARGS if getattr(args, k) is not None}
+    if args.quadrants is not None:
+        changes["quadrants"] = tuple(q.strip() for q in args.quadrants.split(",") if q.strip())
+    return ExperimentConfig(**changes)
 
 
 def _out_dir(args) -> Path:
