@@ -42,7 +42,7 @@ class ExperimentConfig:
     quadrants: tuple[str, ...] = ("Q1", "Q2", "Q3", "Q4")
     pi_fem_dt_s: float = 1.0  # FEM step; the controller runs every control step in between
     pi_predictor: bool = True  # first-order tip prediction between FEM steps (pi_control.py)
-    pi_max_time_s: float = 400.0
+    pi_max_time_s: float = 600.0
     pi_hold_s: float = 1.0
     # Stop early as unreachable when a cavity sits at Pmax and e_k has not improved by 1 % for
     # this long (the target lies outside what the bounded pressures can reach).

@@ -47,6 +47,7 @@ class PISummary:
     final_time_s: float
     final_error_norm_m: float  # e_k (eq. 7) at the end
     final_position_error_m: float  # |p* - p| at the end
+    final_error_vector_m: tuple[float, float, float]  # p* - p (x, y, z) at the end
     final_tip_displacement_m: tuple[float, float, float]
     final_pressures_pa: tuple[float, float, float, float]
     max_pressures_pa: tuple[float, float, float, float]
@@ -204,6 +205,7 @@ def summarize_pi(
         final_time_s=float(d["time_s"][-1]),
         final_error_norm_m=float(d["error_norm_m"][-1]),
         final_position_error_m=float(np.linalg.norm(np.asarray(target) - tip)),
+        final_error_vector_m=tuple(float(v) for v in np.asarray(target) - tip),
         final_tip_displacement_m=tuple(float(v) for v in tip),
         final_pressures_pa=tuple(float(v) for v in P[-1]),
         max_pressures_pa=tuple(float(v) for v in P.max(axis=0)),

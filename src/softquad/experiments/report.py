@@ -185,7 +185,9 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             conv = f"no (within {s['final_time_s']:.0f} s)"
         lines.append(
             f"| PI {q}: error reaches the deadband in finite time | yes (all quadrants) | "
-            f"{conv}; final \\|p*-p\\| = {s['final_position_error_m'] * 1e3:.3f} mm | prediction |"
+            f"{conv}; final p*-p = ("
+            + ", ".join(f"{v * 1e3:+.2f}" for v in s["final_error_vector_m"])
+            + ") mm | prediction |"
         )
         paper_p = {
             "Q1": "P1: 0 -> 0.8 value",
@@ -239,7 +241,7 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             f"(delta = {si.deadband_m * 1e3:.3f} mm) for {cfg['pi_hold_s']} s.",
             "",
             "| quadrant | target (cm) | converged | time to converge (s) | final e_k (mm) | "
-            "final \\|p*-p\\| (mm) | final P1..P4 (kPa) | FEM steps | wall (s) |",
+            "final p*-p (x, y, z) (mm) | final P1..P4 (kPa) | FEM steps | wall (s) |",
             "|---|---|---|---|---|---|---|---|---|",
         ]
         for q, s in pis.items():
@@ -247,7 +249,9 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             lines.append(
                 f"| {q} | {tuple(round(v * 100, 2) for v in s['target_m'])} | "
                 f"{'yes' if s['converged'] else 'no'} | {tc} | "
-                f"{s['final_error_norm_m'] * 1e3:.3f} | {s['final_position_error_m'] * 1e3:.3f} | "
+                f"{s['final_error_norm_m'] * 1e3:.3f} | "
+                + ", ".join(f"{v * 1e3:+.2f}" for v in s["final_error_vector_m"])
+                + " | "
                 + ", ".join(f"{v / 1e3:.2f}" for v in s["final_pressures_pa"])
                 + f" | {s['fem_steps']} | {s['wall_s']:.1f} |"
             )
