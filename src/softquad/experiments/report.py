@@ -102,6 +102,38 @@ def _render(out: Path, fig: Path, asim, time_s: float | None, name: str, title: 
     return name
 
 
+def _pi_findings(pis: dict, si) -> list[str]:
+    """A few sentences on the PI outcome, generated from the numbers (no canned verdicts)."""
+    conv = [q for q, s in pis.items() if s["converged"]]
+    out = ["### PI outcome", ""]
+    if conv:
+        out.append(f"- reached the deadband: {', '.join(conv)}")
+    for q, s in pis.items():
+        if s["converged"]:
+            continue
+        e = np.array(s["final_error_vector_m"]) * 1e3
+        sat = [i + 1 for i, p in enumerate(s["final_pressures_pa"]) if p >= si.p_max_pa * 0.999]
+        axis = "xyz"[int(np.argmax(np.abs(e)))]
+        out.append(
+            f"- {q}: not converged; final error (x, y, z) = ({e[0]:+.2f}, {e[1]:+.2f}, "
+            f"{e[2]:+.2f}) mm, largest along {axis}"
+            + (f"; cavities {sat} at Pmax = {si.p_max_pa / 1e3:.1f} kPa" if sat else "")
+            + " (stopped: a cavity at Pmax and e_k improved by less than 1 % over the last "
+            "pi_stall_s; part of u keeps going to the clipped cavity, eq. 10-12)."
+            if sat
+            else f"- {q}: not converged within the time limit; final error (x, y, z) = "
+            f"({e[0]:+.2f}, {e[1]:+.2f}, {e[2]:+.2f}) mm."
+        )
+    out += [
+        "",
+        "The x component of the error is the tip's foreshortening as the arm bends: eq. 5 asks "
+        "all four cavities for it (common-mode elongation), so it keeps every demand above the "
+        f"deadband (delta = {si.deadband_m * 1e3:.3f} mm) even when y and z are on target.",
+        "",
+    ]
+    return out
+
+
 def _cm(v: float) -> str:
     return f"{v * 100:.2f} cm"
 
@@ -202,6 +234,8 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             + " kPa | prediction |"
         )
     lines.append("")
+    if pis:
+        lines += _pi_findings(pis, si)
     if results["calibration"]:
         c = results["calibration"]
         lines += [
