@@ -210,7 +210,7 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             conv = f"yes, e_k = 0 from t = {s['time_to_converge_s']:.1f} s"
         elif s["stopped_unreachable"]:
             conv = (
-                f"no: unreachable, a cavity saturated at Pmax and e_k stopped improving "
+                f"no: a cavity saturated at Pmax and e_k stopped improving "
                 f"(stopped at {s['final_time_s']:.0f} s)"
             )
         else:
