@@ -137,17 +137,7 @@ def write_vtu(
     field_data: name -> scalar or 1-D array (e.g. the cavity pressures at this time).
     The file is written to a temporary name and then renamed, so it is never half-written.
     """
-    path = Path(path)
-    pts = _as_points(points_m)
-    cell_type, cells = _as_cells(tets, len(pts), _TET_CELL_TYPES, "tets")
-    mesh = meshio.Mesh(
-        pts,
-        [(cell_type, cells)],
-        point_data=_point_data(point_data, len(pts)),
-        cell_data=_cell_data(cell_data, len(cells)),
-    )
-    _atomic_meshio_write(path, mesh, _field_data(field_data))
-    return path
+    return _write_cells(path, points_m, tets, _TET_CELL_TYPES, "tets", point_data, cell_data, field_data)
 
 
 def write_surface_vtu(
@@ -160,9 +150,15 @@ def write_surface_vtu(
 ) -> Path:
     """Write a triangle surface (visual / collision mesh) as VTU: 'triangle' for (k, 3),
     'triangle6' for (k, 6) triangles (corners, then edges (0,1), (1,2), (2,0))."""
+    return _write_cells(
+        path, points_m, triangles, _TRI_CELL_TYPES, "triangles", point_data, cell_data, field_data
+    )
+
+
+def _write_cells(path, points_m, cells, cell_types, what, point_data, cell_data, field_data):
     path = Path(path)
     pts = _as_points(points_m)
-    cell_type, cells = _as_cells(triangles, len(pts), _TRI_CELL_TYPES, "triangles")
+    cell_type, cells = _as_cells(cells, len(pts), cell_types, what)
     mesh = meshio.Mesh(
         pts,
         [(cell_type, cells)],
