@@ -183,6 +183,14 @@ class IsotropicMaterial:
     def tangent(self, F: np.ndarray, project: bool = False) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
+    def terms(self, F: np.ndarray, order: int, project: bool = False):
+        """(psi, P or None, tangent or None) up to `order` in one call; laws whose three
+        functions share expensive work (an SVD) override it."""
+        psi = self.energy_density(F)
+        P = self.pk1(F) if order >= 1 else None
+        C = self.tangent(F, project=project) if order >= 2 else None
+        return psi, P, C
+
 
 # --------------------------------------------------------------------------------------------
 # Kinematics

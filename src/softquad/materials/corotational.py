@@ -53,6 +53,20 @@ class Corotational(IsotropicMaterial):
         """Exact ``dvec(P)/dvec(F)`` as ``sum eig vec(Q) vec(Q)^T`` (clamped with ``project``)."""
         return eigen_to_tangent(*self.eigensystem(F), project=project)
 
+    def terms(self, F: np.ndarray, order: int, project: bool = False):
+        """psi, P and the tangent from one rotation-variant SVD (the costly part)."""
+        F = as_deformation_gradients(F)
+        U, s, V = rotation_variant_svd(F)
+        tr = s.sum(1)
+        psi = self.mu * np.sum((s - 1.0) ** 2, axis=1) + 0.5 * self.lam * (tr - 3.0) ** 2
+        P = C = None
+        if order >= 1:
+            R = U @ V.transpose(0, 2, 1)
+            P = 2.0 * self.mu * (F - R) + (self.lam * (tr - 3.0))[:, None, None] * R
+        if order >= 2:
+            C = eigen_to_tangent(*self._eigensystem(U, s, V), project=project)
+        return psi, P, C
+
     def eigensystem(self, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Analytic eigenpairs ``(eigvals (q,9), Q (q,9,9))`` of the tangent (see :mod:`.base`).
 
@@ -60,8 +74,10 @@ class Corotational(IsotropicMaterial):
         ``2 mu + (2 lam (tr S - 3) - 4 mu) / (s_i + s_j)``; ``d2psi/ds2 = 2 mu I + lam 1 1^T``.
         """
         F = as_deformation_gradients(F)
-        U, s, V = rotation_variant_svd(F)
-        q = F.shape[0]
+        return self._eigensystem(*rotation_variant_svd(F))
+
+    def _eigensystem(self, U: np.ndarray, s: np.ndarray, V: np.ndarray):
+        q = s.shape[0]
         tr = s.sum(1)
         i_idx = [i for i, _ in PAIRS]
         j_idx = [j for _, j in PAIRS]

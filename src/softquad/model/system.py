@@ -24,6 +24,7 @@ from softquad.fem.kinematics import (
 from softquad.fem.locate import interpolation_weights
 from softquad.fem.mapping import BarycentricMapping
 from softquad.fem.mass import element_mass_matrices
+from softquad.fem.snh_kernel import snh_element_terms, use_fused_snh
 from softquad.model.model import Model
 from softquad.model.state import State
 from softquad.physics.pressure import CavitySurface, cavity_surface, triangle_volumes
@@ -292,16 +293,25 @@ class System:
         grad = np.zeros(self.dofmap.n_reduced) if order >= 1 else None
         hess = np.zeros(self.assembler.nnz) if order >= 2 else None
         for b in self.blocks:
+            if use_fused_snh(b.law, order, project):
+                # Fused numba kernel: no 9x9 tangent is formed (softquad.fem.snh_kernel).
+                e_el, g_el, h_el = snh_element_terms(x, b.kinematics, b.law.mu, b.law.lam, order)
+                energy += float(e_el.sum())
+                if order >= 1:
+                    grad += self.assembler.vector(b.name, g_el)
+                if order >= 2:
+                    hess += self.assembler.matrix_data(b.name, h_el)
+                continue
             F = deformation_gradients(x, b.kinematics)
             m, Q = F.shape[:2]
             Ff = F.reshape(-1, 3, 3)
-            psi = b.law.energy_density(Ff).reshape(m, Q)
-            energy += float(np.sum(psi * b.kinematics.weights))
+            psi, P, C = b.law.terms(Ff, order, project)
+            energy += float(np.sum(psi.reshape(m, Q) * b.kinematics.weights))
             if order >= 1:
-                P = b.law.pk1(Ff).reshape(m, Q, 3, 3)
+                P = P.reshape(m, Q, 3, 3)
                 grad += self.assembler.vector(b.name, nodal_forces(P, b.kinematics))
             if order >= 2:
-                C = b.law.tangent(Ff, project=project).reshape(m, Q, 9, 9)
+                C = C.reshape(m, Q, 9, 9)
                 hess += self.assembler.matrix_data(b.name, element_hessians(C, b.kinematics))
         return energy, grad, hess
 
