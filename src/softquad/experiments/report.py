@@ -222,9 +222,9 @@ def write_report(out: Path, results: dict, asim, si) -> None:
             + ") mm | prediction |"
         )
         paper_p = {
-            "Q1": "P1: 0 -> 0.8 value",
-            "Q3": "two cavities, net +~0.2 value",
-            "Q4": "two cavities, net +~0.2 value",
+            "Q1": "P1: 0 -> 0.8 value, others minimal (but by eq. 5 P1 drives -y-z, our Q4)",
+            "Q3": "(c) two cavities, net increase ~0.2 value",
+            "Q4": "(d) two cavities, net increase ~0.2 value",
         }.get(q, "not given")
         lines.append(
             f"| PI {q}: peak cavity pressures (P1..P4) | {paper_p} | "
