@@ -102,7 +102,7 @@ def _render(out: Path, fig: Path, asim, time_s: float | None, name: str, title: 
     return name
 
 
-def _pi_findings(pis: dict, si) -> list[str]:
+def _pi_findings(pis: dict, si, stall_s: float) -> list[str]:
     """A few sentences on the PI outcome, generated from the numbers (no canned verdicts)."""
     conv = [q for q, s in pis.items() if s["converged"]]
     out = ["### PI outcome", ""]
@@ -118,8 +118,8 @@ def _pi_findings(pis: dict, si) -> list[str]:
             f"- {q}: not converged; final error (x, y, z) = ({e[0]:+.2f}, {e[1]:+.2f}, "
             f"{e[2]:+.2f}) mm, largest along {axis}"
             + (f"; cavities {sat} at Pmax = {si.p_max_pa / 1e3:.1f} kPa" if sat else "")
-            + " (stopped: a cavity at Pmax and e_k improved by less than 1 % over the last "
-            "pi_stall_s; part of u keeps going to the clipped cavity, eq. 10-12)."
+            + f" (stopped: a cavity at Pmax and e_k improved by less than 1 % over the last "
+            f"{stall_s:g} s; part of u keeps going to the clipped cavity, eq. 10-12)."
             if sat
             else f"- {q}: not converged within the time limit; final error (x, y, z) = "
             f"({e[0]:+.2f}, {e[1]:+.2f}, {e[2]:+.2f}) mm."
@@ -235,7 +235,7 @@ def write_report(out: Path, results: dict, asim, si) -> None:
         )
     lines.append("")
     if pis:
-        lines += _pi_findings(pis, si)
+        lines += _pi_findings(pis, si, cfg.get("pi_stall_s", 0.0))
     if results["calibration"]:
         c = results["calibration"]
         lines += [
