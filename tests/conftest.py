@@ -41,3 +41,18 @@ def timoshenko_uniform_load_tip(q, length, E, nu, width, height):
 @pytest.fixture
 def linear_law():
     return LinearElastic.from_youngs(1.0e6, 0.3)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _isolated_mesh_cache(tmp_path_factory):
+    """Tests generate the arm meshes into their own cache (not the user's ~/.cache), so a run
+    never depends on what an earlier run left there."""
+    import os
+
+    old = os.environ.get("SOFTQUAD_CACHE_DIR")
+    os.environ["SOFTQUAD_CACHE_DIR"] = str(tmp_path_factory.mktemp("mesh_cache"))
+    yield
+    if old is None:
+        os.environ.pop("SOFTQUAD_CACHE_DIR", None)
+    else:
+        os.environ["SOFTQUAD_CACHE_DIR"] = old
