@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -218,7 +218,3 @@ def reproduce(
     _write_json(out / "results.json", results)
     _log(f"report: {out / 'report.md'}", quiet)
     return results
-
-
-def quick_config(**changes) -> ExperimentConfig:
-    return replace(ExperimentConfig(), **changes)

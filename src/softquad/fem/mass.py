@@ -30,10 +30,3 @@ def element_mass_matrices(
         Ms = np.einsum("ea,ab->eab", diag, np.eye(nn))
     M = np.einsum("eab,ij->eaibj", Ms, np.eye(3))
     return M.reshape(len(elements), 3 * nn, 3 * nn)
-
-
-def shape_function_integrals(points: np.ndarray, elements: np.ndarray) -> np.ndarray:
-    """int N_a dV per element node (m, nn): the consistent nodal weights of a body force."""
-    nn = elements.shape[1]
-    kin = element_kinematics(points, elements, degree=2 if nn == 10 else 1)
-    return np.einsum("eq,qa->ea", kin.weights, kin.shape_values)

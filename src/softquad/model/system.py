@@ -203,9 +203,7 @@ class System:
         self.mass_data = np.zeros(self.assembler.nnz)
         for b in self.blocks:
             nodes = b.kinematics.nodes
-            body_mesh = self.model.body(b.body).mesh
             Me = element_mass_matrices(self.rest_positions, nodes, b.density, lumped=lumped)
-            del body_mesh
             self.mass_data += self.assembler.matrix_data(b.name, Me)
             d = element_dofs(nodes)
             rows.append(np.repeat(d, d.shape[1], axis=1).ravel())
