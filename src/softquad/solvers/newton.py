@@ -52,7 +52,7 @@ class NewtonStats:
 HESSIAN_MODES = ("exact", "projected", "projected_no_pressure")
 
 # objective(u, order, hessian_mode) -> (energy, gradient, hessian_data)
-Objective = Callable[[np.ndarray, int, bool], tuple]
+Objective = Callable[[np.ndarray, int, str], tuple]
 
 
 def minimize(
