@@ -2,7 +2,7 @@
 
 Paper sec. II-C: a rigid drone box fixed in space carries four arms; each arm is a silicone
 actuator with four cavities and a TPU spine, coupled by bilateral constraints (here: exact
-elimination, the spine's interface nodes embedded in the actuator's tets), the base of both
+elimination, the actuator's interface nodes embedded in the spine's tets), the base of both
 fixed to the frame, under gravity. Arm k of the quadrotor is the single arm rotated by
 k * 90 degrees about z and moved out to the frame radius, so in its own frame it is identical.
 """
@@ -127,8 +127,12 @@ def build_arm_scene(
             bodies.append(Body(sn, _placed(spine, pl), (spine_mat,)))
             fixed.append(Fixed(an, act.node_sets["base"]))
             fixed.append(Fixed(sn, spine.node_sets["base"]))
-            # Spine interface nodes follow the actuator (bilateral coupling, eliminated exactly).
-            ties.append(Tie(sn, spine.nodes_of("actuator_interface"), an, kind="embedded"))
+            # Bilateral coupling, eliminated exactly: the soft actuator's interface nodes follow
+            # the stiff spine (embedded in its tets). The other way round, the spine's surface
+            # would be held to the actuator's coarser linear field, which stiffens the bending
+            # spine: measured 8 % too stiff against the conforming mesh at the paper level, where
+            # this direction agrees with it to 0.2 % (benchmarks/arm_convergence.py).
+            ties.append(Tie(an, act.nodes_of("spine_interface"), sn, kind="embedded"))
             cav_body, tip_body = an, sn
             tip_nodes = spine.node_sets["tip_face"]
             mass_body = sn
