@@ -151,8 +151,8 @@ def test_tied_and_conforming_meshes_converge_toward_each_other():
 def test_tied_spine_matches_conforming_mesh_with_quadratic_tets():
     """The accuracy statement: with 10-node tets both discretisations are close to mesh
     convergence (measured on this geometry: coarse tet10 conforming 3.669 mm sag / 17.44 mm
-    lateral, tied 3.655 / 17.43, medium tet10 conforming 3.694 / 17.84, against tet4 paper-level
-    3.23-3.50 / 14.0-15.2), so the tie and the conforming mesh must agree to 1 %."""
+    lateral, tied 3.667 / 17.43, medium tet10 conforming 3.694 / 17.84, against tet4 paper-level
+    3.49-3.50 / 15.2), so the tie and the conforming mesh must agree to 1 %."""
     out = {}
     for conforming in (False, True):
         a = ArmSimulation(ExperimentConfig(level="coarse", conforming=conforming, order=2))
