@@ -9,8 +9,9 @@ import pytest
 
 from softquad.arm.cache import cached_arm_mesh, mesh_cache_key
 from softquad.arm.geometry import CAVITY_SIGNS, LEFT_CAVITIES, RIGHT_CAVITIES, ArmGeometry
-from softquad.arm.meshing import PAPER_COUNTS, check_closed_surface, mesh_arm
+from softquad.arm.meshing import PAPER_COUNTS, mesh_arm
 from softquad.errors import MeshError
+from softquad.mesh.checks import check_closed_triangles
 
 GEOM = ArmGeometry()
 CAVITIES = [f"cavity_{i}" for i in (1, 2, 3, 4)]
@@ -89,7 +90,7 @@ def test_cavities_closed_oriented_exact_volume(request, which, name):
     fwd = {tuple(e) for e in edges.tolist()}
     assert len(fwd) == len(edges)
     assert fwd == {(b, a) for a, b in fwd}
-    check_closed_surface(tri, name)
+    check_closed_triangles(tri, name)
     vol = enclosed_volume(mesh.points, tri)
     assert vol == pytest.approx(GEOM.cavity_volume, rel=1e-9)
     assert vol == pytest.approx(GEOM.cavity_length * GEOM.cavity_width * GEOM.cavity_height)
@@ -217,12 +218,12 @@ def test_bad_arguments():
 
 def test_closed_check_detects_hole(separate):
     tri = separate.actuator.surfaces["cavity_1"]
-    with pytest.raises(MeshError, match="not closed"):
-        check_closed_surface(tri[1:], "cavity_1")
+    with pytest.raises(MeshError, match="cavity_1.*is open"):
+        check_closed_triangles(tri[1:], "cavity_1")
     flipped = tri.copy()
     flipped[0] = flipped[0, [0, 2, 1]]
-    with pytest.raises(MeshError, match="cavity_1"):
-        check_closed_surface(flipped, "cavity_1")
+    with pytest.raises(MeshError, match="cavity_1.*inconsistently oriented"):
+        check_closed_triangles(flipped, "cavity_1")
 
 
 @pytest.mark.slow

@@ -30,6 +30,7 @@ import numpy as np
 
 from softquad.arm.geometry import CAVITY_IDS, ArmGeometry
 from softquad.errors import MeshError
+from softquad.mesh.checks import check_closed_triangles
 from softquad.mesh.quadratic import to_tet10
 from softquad.mesh.tetmesh import TetMesh
 
@@ -451,20 +452,6 @@ def _orient(points, tets, tri, name: str, toward_tet: bool) -> np.ndarray:
     return out
 
 
-def check_closed_surface(tri: np.ndarray, name: str) -> None:
-    """Raise MeshError unless every directed edge of `tri` meets its reverse exactly once."""
-    tri = np.asarray(tri)[:, :3]
-    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    n = np.int64(tri.max() + 1) if tri.size else np.int64(1)
-    fwd = e[:, 0] * n + e[:, 1]
-    rev = e[:, 1] * n + e[:, 0]
-    _, cf = np.unique(fwd, return_counts=True)
-    if np.any(cf > 1):
-        raise MeshError(f"surface {name!r} is not consistently oriented (a directed edge repeats)")
-    if not np.array_equal(np.sort(fwd), np.sort(rev)):
-        raise MeshError(f"surface {name!r} is not closed: some edges are not shared by exactly two triangles")
-
-
 def _sub_mesh(points, tets, keep_surfaces: dict[str, np.ndarray], node_sets, region, rid):
     used = np.unique(tets)
     local = np.full(len(points), -1, dtype=np.int64)
@@ -494,7 +481,7 @@ def _assemble(g: ArmGeometry, raw: _RawMesh, level: str, conforming: bool, order
     for i in CAVITY_IDS:
         name = f"cavity_{i}"
         cav[name] = _orient(pts, act, s[name], name, toward_tet=True)
-        check_closed_surface(cav[name], name)
+        check_closed_triangles(cav[name], name)
     act_base = _orient(pts, act, s["actuator_base"], "base", toward_tet=False)
     spn_base = _orient(pts, spn, s["spine_base"], "base", toward_tet=False)
     spn_tip = _orient(pts, spn, s["spine_tip"], "tip_face", toward_tet=False)

@@ -3,6 +3,7 @@
 from softquad.mesh.checks import (
     boundary_faces,
     check_closed_surface,
+    check_closed_triangles,
     check_mesh,
     closed_surface_orientation_sign,
     enclosed_volume,
@@ -32,6 +33,7 @@ __all__ = [
     "gmsh_model_to_tetmesh",
     "check_mesh",
     "check_closed_surface",
+    "check_closed_triangles",
     "closed_surface_orientation_sign",
     "enclosed_volume",
     "boundary_faces",

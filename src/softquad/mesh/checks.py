@@ -258,10 +258,8 @@ def check_mesh(mesh: TetMesh, fix_orientation: bool = True) -> tuple[TetMesh, li
     return mesh, report
 
 
-def _surface_edges(mesh: TetMesh, name: str) -> np.ndarray:
-    if name not in mesh.surfaces:
-        raise MeshError(f"no surface named {name!r}; known surfaces: {sorted(mesh.surfaces)}")
-    tri = mesh.surfaces[name][:, :3]
+def _surface_edges(triangles: np.ndarray, name: str) -> np.ndarray:
+    tri = np.asarray(triangles, dtype=np.int64)[:, :3]
     if len(tri) == 0:
         raise MeshError(f"surface {name!r} is empty: it has no triangles")
     repeated = np.flatnonzero((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2]))
@@ -278,7 +276,14 @@ def check_closed_surface(mesh: TetMesh, name: str) -> None:
     Closed: every edge is shared by exactly two triangles; consistently oriented: the two
     triangles traverse their shared edge in opposite directions. Only corners are used.
     """
-    directed = _surface_edges(mesh, name)
+    if name not in mesh.surfaces:
+        raise MeshError(f"no surface named {name!r}; known surfaces: {sorted(mesh.surfaces)}")
+    check_closed_triangles(mesh.surfaces[name], name)
+
+
+def check_closed_triangles(triangles: np.ndarray, name: str) -> None:
+    """check_closed_surface for a bare (k, 3|6) triangle array (`name` is for the messages)."""
+    directed = _surface_edges(triangles, name)
     undirected = np.sort(directed, axis=1)
     edges, inverse, counts = np.unique(undirected, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)

@@ -78,10 +78,9 @@ class System:
             for c in model.cavities
         )
         blocks = {b.name: element_dofs(b.kinematics.nodes) for b in self.blocks}
-        for c in self.cavities:
-            blocks["cavity:" + c.name] = element_dofs(c.triangles)
         # All cavity walls as one batch (one kernel call and one scatter per evaluation);
-        # each triangle is weighted by the pressure of its cavity.
+        # each triangle is weighted by the pressure of its cavity. Per-cavity blocks only
+        # where walls mix 3- and 6-node triangles (bodies of different element order).
         self._walls = None
         if self.cavities:
             c0 = self.cavities[0]
@@ -93,6 +92,9 @@ class System:
                 )
                 self._rest_volumes = np.array([c.rest_volume for c in self.cavities])
                 blocks["cavity_walls"] = element_dofs(tri)
+            else:
+                for c in self.cavities:
+                    blocks["cavity:" + c.name] = element_dofs(c.triangles)
         self.assembler = ReducedAssembler(self.dofmap, blocks)
         self._mass()
         self.probes = self._probes()
@@ -362,6 +364,18 @@ class System:
             H = self._walls.hessian(x) * w[:, None, None]
             hess = self.assembler.matrix_data("cavity_walls", H)
         return energy, grad, hess
+
+    def cavity_volume_gradients(self, x: np.ndarray) -> np.ndarray:
+        """Reduced dV_c/du of every cavity, (n_cavities, n_reduced): the load of a unit pressure."""
+        if self._walls is None:
+            return np.array([self.assembler.vector("cavity:" + c.name, c.gradient(x)) for c in self.cavities])
+        g = self._walls.gradient(x)
+        return np.array(
+            [
+                self.assembler.vector("cavity_walls", g * (self._wall_cavity == c)[:, None, None])
+                for c in range(len(self.cavities))
+            ]
+        )
 
     def pressure_force_reduced(self, x: np.ndarray, pressures: np.ndarray) -> np.ndarray:
         """p H^T at x (reduced): SOFA's follower load, frozen at x."""

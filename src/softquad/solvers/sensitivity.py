@@ -28,8 +28,7 @@ def pressure_sensitivity(sim, state: State, control: Control) -> np.ndarray | No
     except NotPositiveDefinite:
         return None
     out = np.zeros((len(sys_.cavities), sys_.n_nodes, 3))
-    for c, cav in enumerate(sys_.cavities):
-        rhs = sys_.assembler.vector("cavity:" + cav.name, cav.gradient(x))
+    for c, rhs in enumerate(sys_.cavity_volume_gradients(x)):
         du = sim.linear.solve(rhs)
         out[c] = sys_.dofmap.expand(du).reshape(-1, 3)
     return out

@@ -394,6 +394,17 @@ def _norm(values, clim):
     return Normalize(vmin=lo, vmax=hi)
 
 
+def _surface_inputs(points_m, rest_points_m, surface_triangles):
+    """Validated (points, rest points or None, corner triangles) for the arm renderers."""
+    x = np.asarray(points_m, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"points_m must have shape (n, 3), got {x.shape}")
+    rest = None if rest_points_m is None else np.asarray(rest_points_m, dtype=np.float64)
+    if rest is not None and rest.shape != x.shape:
+        raise ValueError(f"rest_points_m has shape {rest.shape}, points_m {x.shape}")
+    return x, rest, _tri_corners(surface_triangles, len(x))
+
+
 def render_arm(
     points_m,
     surface_triangles,
@@ -419,13 +430,7 @@ def render_arm(
     """
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    x = np.asarray(points_m, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"points_m must have shape (n, 3), got {x.shape}")
-    rest = None if rest_points_m is None else np.asarray(rest_points_m, dtype=np.float64)
-    if rest is not None and rest.shape != x.shape:
-        raise ValueError(f"rest_points_m has shape {rest.shape}, points_m {x.shape}")
-    tri_all = _tri_corners(surface_triangles, len(x))
+    x, rest, tri_all = _surface_inputs(points_m, rest_points_m, surface_triangles)
     values, auto_label = _face_scalars(scalars, x, rest, tri_all)
     keep = _subsample(np.arange(len(tri_all)), max_triangles)
     tri = tri_all[keep]
@@ -525,13 +530,7 @@ def render_arm_views(
     """Two 2-D panels of the arm surface, in mm: top view (x-y, looking down -z) and side view
     (x-z, looking along +y). Often more readable than 3-D for bending in y. Same scalars /
     rest_points_m (ghost) / colour options as `render_arm`."""
-    x = np.asarray(points_m, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"points_m must have shape (n, 3), got {x.shape}")
-    rest = None if rest_points_m is None else np.asarray(rest_points_m, dtype=np.float64)
-    if rest is not None and rest.shape != x.shape:
-        raise ValueError(f"rest_points_m has shape {rest.shape}, points_m {x.shape}")
-    tri_all = _tri_corners(surface_triangles, len(x))
+    x, rest, tri_all = _surface_inputs(points_m, rest_points_m, surface_triangles)
     if len(tri_all) == 0:
         raise ValueError("surface_triangles is empty; nothing to render")
     values, auto_label = _face_scalars(scalars, x, rest, tri_all)
