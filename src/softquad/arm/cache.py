@@ -25,7 +25,7 @@ from softquad.arm.meshing import ArmMeshes, MeshSizes, mesh_arm, resolve_level
 from softquad.errors import MeshError
 from softquad.mesh.tetmesh import TetMesh
 
-#: Bump when meshing.py changes what it produces for the same inputs.
+#: Bump when meshing.py or gmsh_arm.py changes what it produces for the same inputs.
 MESH_FORMAT_VERSION = 1
 _MESH_KEYS = ("actuator", "spine", "body")
 
