@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,7 +109,12 @@ def table(doc: dict, name: str) -> dict | None:
     return v
 
 
-def tables(doc: dict, name: str) -> list[tuple[str, dict]]:
+ErrorFactory = Callable[[str, str, str], SceneError]
+
+
+def tables(doc: dict, name: str, fail: ErrorFactory = fail) -> list[tuple[str, dict]]:
+    """The array of tables [[name]] as (label, table) pairs; ``fail`` builds the error (the sweep
+    files raise their own SceneError subclass through it)."""
     v = doc.get(name)
     if v is None:
         return []

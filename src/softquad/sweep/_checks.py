@@ -11,6 +11,7 @@ import math
 from typing import Any
 
 from softquad.errors import SceneError
+from softquad.scene import fields as scene_fields
 
 __all__ = ["MISSING", "SweepError", "fail"]
 
@@ -51,18 +52,7 @@ def table(doc: dict, name: str, where: str = "", required: bool = False) -> dict
 
 
 def tables(doc: dict, name: str) -> list[tuple[str, dict]]:
-    v = doc.get(name)
-    if v is None:
-        return []
-    if isinstance(v, dict):
-        raise fail(
-            name,
-            f"must be an array of tables [[{name}]], found a single table [{name}]",
-            f"write [[{name}]] (double brackets), one block per entry",
-        )
-    if not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
-        raise fail(name, "must be an array of tables", f"write [[{name}]] blocks")
-    return [(f"{name}[{i}]", t) for i, t in enumerate(v)]
+    return scene_fields.tables(doc, name, fail)
 
 
 def is_number(v: Any) -> bool:
