@@ -30,16 +30,31 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="arm model (default: quasi-static when the scenario drives the arm pressures, else "
         "rigid; fem: implicit FEM arms every control step; quasi-static: static FEM every "
-        "--update-every steps)",
+        "--update-every steps; rom: reduced-order arms, docs/flight.md 'Reduced arms')",
     )
     p.add_argument(
         "--duration", type=float, default=None, metavar="S", help="flight time in s (the scenario's)"
     )
     p.add_argument(
         "--level",
-        default="tiny",
-        help="arm mesh level for fem / quasi-static (tiny; coarse does not pass the hover trim yet, "
-        "docs/flight.md)",
+        default=None,
+        help="arm mesh level (fem / quasi-static: tiny, coarse does not pass the hover trim yet, "
+        "docs/flight.md; rom: coarse, the mesh of the default ROM)",
+    )
+    p.add_argument(
+        "--arm-rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="rom arms: arm steps per simulated second (default: the control rate, 500); it must "
+        "divide the control rate, e.g. 100 or 250",
+    )
+    p.add_argument(
+        "--rom",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="rom arms: the reduced model folder (default: the flight ROM of --level, built on first use)",
     )
     p.add_argument(
         "--update-every",
@@ -82,6 +97,12 @@ def run_fly(args) -> int:
             "quasi-static or --arms fem to fly the morphing arms",
             file=sys.stderr,
         )
+    if args.level is None:
+        args.level = "coarse" if args.arms == "rom" else "tiny"
+    if args.arms != "rom" and (args.arm_rate is not None or args.rom is not None):
+        from softquad.errors import SceneError
+
+        raise SceneError("--arm-rate and --rom apply to --arms rom only")
     summary = run_scenario(
         args.scenario,
         args.out,
@@ -94,6 +115,8 @@ def run_fly(args) -> int:
         coupling=args.coupling,
         pvd_rate_hz=args.pvd_rate,
         progress=not args.quiet,
+        arm_rate_hz=args.arm_rate,
+        rom=args.rom,
     )
     print(
         f"{summary['scenario']} ({summary['mixer']} mixer, {summary['arms']}): rms position error "

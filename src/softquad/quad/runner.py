@@ -29,10 +29,14 @@ def make_arms(
     params: VehicleParams,
     level: str = "tiny",
     update_every: int = 10,
+    arm_every: int = 1,
+    rom: str | Path | None = None,
 ) -> ArmSet:
     """An ArmSet from a name or an instance (the one place a string picks the arms):
     'rigid' (default), 'fem' (FemArms at mesh `level`), 'quasi-static' (QuasiStaticArms,
-    re-solved every `update_every` control steps), 'rom' (the reduced arm, once it exists)."""
+    re-solved every `update_every` control steps), 'rom' (RomArms: the reduced arm at mesh
+    `level`, stepped every `arm_every` control steps, on the ROM folder `rom`, default the
+    flight ROM of softquad.reduced.arm_rom.flight_rom, built on first use)."""
     if arms is None or arms == "rigid":
         return RigidArms.from_params(params)
     if isinstance(arms, str):
@@ -45,10 +49,13 @@ def make_arms(
 
             return QuasiStaticArms(params, update_every, level=level)
         if arms == "rom":
-            raise SceneError(
-                "arms 'rom': the reduced-order arm (softquad.reduced) has no plant for the vehicle yet; "
-                "use 'fem' or 'quasi-static' (docs/flight.md, 'What a reduced arm needs')"
-            )
+            from softquad.quad.rom_arms import RomArms
+
+            if rom is None:
+                from softquad.reduced.arm_rom import flight_rom
+
+                rom = flight_rom(level)
+            return RomArms(params, level=level, rom=rom, arm_every=arm_every)
         raise SceneError(f"unknown arms {arms!r}; use one of {ARM_KINDS}")
     if not isinstance(arms, ArmSet):
         raise SceneError(f"arms must be one of {ARM_KINDS} or an ArmSet, got {type(arms).__name__}")
@@ -154,6 +161,8 @@ def run_scenario(
     coupling: str = "momentum",
     pvd_rate_hz: float = 0.0,
     progress: bool = False,
+    arm_rate_hz: float | None = None,
+    rom: str | Path | None = None,
 ) -> dict:
     """Fly a scenario (name or TOML path), write trajectory.csv, summary.json and plots to out_dir.
 
@@ -161,8 +170,10 @@ def run_scenario(
     'rom' or an ArmSet; level: arm mesh level for the FEM arms; update_every: control steps
     per quasi-static solve; coupling: 'momentum' (default) or 'staggered' (soft arms);
     duration (s) overrides the scenario's; pvd_rate_hz > 0 also writes vehicle.pvd (hub boxes
-    and arm meshes in the world frame) at that rate. Returns the summary dict (also written as
-    summary.json).
+    and arm meshes in the world frame) at that rate; arm_rate_hz (ROM arms): how often the
+    arms are stepped (default: every control step; it must divide the control rate); rom: the
+    ROM folder of the ROM arms (default: the flight ROM of the level). Returns the summary dict
+    (also written as summary.json).
     """
     scenario: Scenario = load_scenario(name_or_toml)
     if duration is not None and not (np.isfinite(duration) and duration > 0):
@@ -173,7 +184,8 @@ def run_scenario(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     wall = time.perf_counter()
-    arm_set = make_arms(arms, params, level, update_every)
+    arm_every = _arm_every(params.control.rate_hz, arm_rate_hz)
+    arm_set = make_arms(arms, params, level, update_every, arm_every, rom)
     p0 = scenario.pressure(0.0)
     vehicle = Quadrotor(params, arm_set, coupling, p0)
     vehicle.reset(vehicle.hover_state(scenario.initial_position_m, scenario.initial_yaw_rad, p0), p0)
@@ -202,6 +214,9 @@ def run_scenario(
     }
     if hasattr(arm_set, "update_every"):
         summary["update_every"] = arm_set.update_every
+    if hasattr(arm_set, "arm_every"):
+        summary["arm_every"] = arm_set.arm_every
+        summary["arm_rate_hz"] = params.control.rate_hz / arm_set.arm_every
     write_trajectory_csv(log, out / "trajectory.csv", nominal)
     write_json(out / "summary.json", summary)
     if plots:
@@ -210,6 +225,21 @@ def run_scenario(
         summary["plots"] = [p.name for p in plot_flight_files]
         write_json(out / "summary.json", summary)
     return summary
+
+
+def _arm_every(control_rate_hz: float, arm_rate_hz: float | None) -> int:
+    """Control steps per arm step for an arm rate (Hz); it must divide the control rate."""
+    if arm_rate_hz is None:
+        return 1
+    if not (np.isfinite(arm_rate_hz) and 0 < arm_rate_hz <= control_rate_hz):
+        raise SceneError(f"arm rate must be in (0, {control_rate_hz:g}] Hz (the control rate), got {arm_rate_hz}")
+    n = int(round(control_rate_hz / arm_rate_hz))
+    if abs(n * arm_rate_hz - control_rate_hz) > 1e-9 * control_rate_hz:
+        raise SceneError(
+            f"arm rate {arm_rate_hz:g} Hz must divide the control rate {control_rate_hz:g} Hz "
+            f"(e.g. {control_rate_hz / max(n, 1):g} Hz)"
+        )
+    return n
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -11,10 +11,18 @@ model folder (softquad.reduced.model_file) with the snapshots beside it:
 `default_rom(level, order)` returns the folder of the default model for that mesh, building it
 on first use into the cache (like the meshes: $SOFTQUAD_CACHE_DIR/roms, else
 ~/.cache/softquad/roms), keyed by the full model's hash and the training and build settings.
+
+`flight_rom(level, order)` is the model the flying arms use (softquad.quad.rom_arms): the
+default training set plus the rotor tip-load runs (TrainingConfig.tip_levels), with ECSW fitted
+on every snapshot (the default fits 60 spread over the set, which would leave out most of the
+few tip-load states). The default model's cache entry is not touched; when it is there, its
+snapshots are reused (the runs are deterministic, so they are the snapshots the default runs
+would produce again) and only the tip-load runs are computed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -32,6 +40,9 @@ from softquad.reduced.system_hash import system_model_hash
 from softquad.reduced.training import ArmSpec, TrainingConfig, collect_snapshots, training_runs
 
 __all__ = [
+    "FLIGHT_BUILD",
+    "FLIGHT_TRAINING",
+    "flight_rom",
     "DEFAULT_BUILD",
     "DEFAULT_TRAINING",
     "build_arm_rom",
@@ -45,6 +56,13 @@ SNAPSHOTS = "snapshots.npz"
 #: calibrated Pmax of 85.9 kPa, docs/arm-geometry.md).
 DEFAULT_TRAINING = TrainingConfig()
 DEFAULT_BUILD = BuildConfig()
+#: The flight ROM: the default set plus thrust up to 4 N (hover 2.45 N, 1.6x margin) in 4
+#: levels, both couple signs, and the thrust with the left (2, 4) and right (1, 3) pairs at
+#: Pmax/2 (module doc).
+FLIGHT_TRAINING = dataclasses.replace(
+    DEFAULT_TRAINING, tip_levels=4, tip_thrust_max_n=4.0, tip_pressure_patterns=((2, 4), (1, 3))
+)
+FLIGHT_BUILD = dataclasses.replace(DEFAULT_BUILD, ecsw_snapshots=100_000)
 
 
 def rom_cache_dir() -> Path:
@@ -86,7 +104,7 @@ def build_arm_rom(
         unit="run",
         disable=not show_progress,
     )
-    snaps = collect_snapshots(arm, training, progress=bar)
+    snaps = _reuse_snapshots(arm, training, bar) or collect_snapshots(arm, training, progress=bar)
     bar.close()
     t_snap = time.perf_counter() - t0
     system = _arm_system(arm)
@@ -151,3 +169,43 @@ def default_rom(
     full FEM runs, with a progress bar) and cached in rom_cache_dir(), keyed by the model hash
     and the default settings. Returns its folder."""
     return cached_arm_rom(rom_cache_dir(), level, order, materials, show_progress=show_progress)
+
+
+def flight_rom(
+    level: str = "coarse", order: int = 1, materials: str = "paper", show_progress: bool = True
+) -> Path:
+    """The flight arms' reduced model (module doc), built on first use and cached like the
+    default; returns its folder."""
+    return cached_arm_rom(
+        rom_cache_dir(), level, order, materials, FLIGHT_TRAINING, FLIGHT_BUILD, show_progress=show_progress
+    )
+
+
+def _reuse_snapshots(arm: ArmSpec, training: TrainingConfig, bar):
+    """With tip-load runs: the snapshots of the same training without them, from the cached
+    model of that training (any build settings), plus the tip-load runs; None if not cached."""
+    if not training.tip_levels:
+        return None
+    from softquad.reduced.training import Snapshots
+
+    base = dataclasses.replace(training, tip_levels=0)
+    key = json.dumps({"arm": asdict(arm), "training": base.to_json()}, sort_keys=True)
+    for folder in sorted(rom_cache_dir().glob(f"arm-{arm.level}-o{arm.order}-*")):
+        meta_file = folder / "rom.json"
+        if not (meta_file.is_file() and (folder / SNAPSHOTS).is_file()):
+            continue
+        meta = json.loads(meta_file.read_text()).get("training", {})
+        if json.dumps({"arm": meta.get("arm"), "training": meta.get("inputs")}, sort_keys=True) != key:
+            continue
+        old = np.load(folder / SNAPSHOTS)
+        tips = collect_snapshots(arm, training, progress=bar, kinds={"tip"})
+        runs = list(meta.get("runs", [])) + tips.runs
+        return Snapshots(
+            u=np.concatenate([old["u"], tips.u]),
+            run=np.concatenate([old["run"], tips.run]),
+            time_s=np.concatenate([old["time_s"], tips.time_s]),
+            pressures_pa=np.concatenate([old["pressures_pa"], tips.pressures_pa]),
+            acceleration_mps2=np.concatenate([old["acceleration_mps2"], tips.acceleration_mps2]),
+            runs=runs,
+        )
+    return None

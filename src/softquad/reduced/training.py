@@ -11,7 +11,13 @@ The training set (TrainingConfig; every number is recorded in the model file) is
      [0, Pmax] every knot_s seconds (starting at 0 Pa), so they stay in [0, Pmax];
   4. flying-hub sequences: the same with, in addition, a uniform body acceleration of the arm
      frame (Control.frame.linear_acceleration, loads.py: M (g - a)), each component a PCHIP
-     through knots uniform in [-a_max, a_max].
+     through knots uniform in [-a_max, a_max];
+  5. rotor tip loads (off by default, `tip_levels` = 0; the flight ROM, softquad.reduced.arm_rom,
+     turns them on): static equilibria under a follower thrust T along the deformed tip axis and
+     the drag couple +-(k_Q/k_T) T about it on the spine's tip face (the rotor loads of
+     softquad.quad.fem_arms), T = k/n T_max, k = 1..n, by continuation from the gravity
+     equilibrium, once per couple sign, and once more per `tip_pressure_patterns` entry with
+     those cavities at Pmax/2 applied together with the thrust.
 Runs are spread over `workers` processes (default 2 where there are 2 cores): on the 2-core
 development machine the coarse training set took 487 s with 2 workers against 888 s of
 per-run wall time (1.8x; loaded machine, provisional). The results do not depend on it.
@@ -65,6 +71,10 @@ class TrainingConfig:
     n_hub_sequences: int = 1
     hub_acceleration_mps2: float = 5.0
     workers: int = field(default_factory=lambda: min(2, os.cpu_count() or 1))
+    tip_levels: int = 0  # rotor tip-load runs (module doc, item 5); 0: none
+    tip_thrust_max_n: float = 4.0
+    tip_torque_ratio_m: float = 0.0131  # k_Q / k_T of the PMSQ rotor (docs/flight.md)
+    tip_pressure_patterns: tuple[tuple[int, ...], ...] = ()
 
     def __post_init__(self) -> None:
         positive = ("p_max_pa", "sequence_s", "knot_s", "dt_s")
@@ -80,16 +90,28 @@ class TrainingConfig:
             raise SceneError(f"training config: workers = {self.workers!r} must be an integer >= 1")
         if self.hub_acceleration_mps2 < 0:
             raise SceneError("training config: hub_acceleration_mps2 must be >= 0 m/s^2")
-        for pat in self.static_patterns:
+        for pat in (*self.static_patterns, *self.tip_pressure_patterns):
             if not pat or any(c not in (1, 2, 3, 4) for c in pat):
-                raise SceneError(f"training config: static pattern {pat!r} must name cavities 1..4")
+                raise SceneError(f"training config: pressure pattern {pat!r} must name cavities 1..4")
         object.__setattr__(self, "static_patterns", tuple(tuple(p) for p in self.static_patterns))
+        object.__setattr__(self, "tip_pressure_patterns", tuple(tuple(p) for p in self.tip_pressure_patterns))
+        if not (isinstance(self.tip_levels, int) and self.tip_levels >= 0):
+            raise SceneError(f"training config: tip_levels = {self.tip_levels!r} must be an integer >= 0")
+        if not (np.isfinite(self.tip_thrust_max_n) and self.tip_thrust_max_n > 0):
+            raise SceneError("training config: tip_thrust_max_n must be a positive force in N")
+        if not np.isfinite(self.tip_torque_ratio_m):
+            raise SceneError("training config: tip_torque_ratio_m must be a finite length in m")
 
     def to_json(self) -> dict[str, Any]:
         """The settings that define the training set (workers does not change it)."""
         d = asdict(self)
         d.pop("workers")
         d["static_patterns"] = [list(p) for p in self.static_patterns]
+        if self.tip_levels == 0:  # no tip runs: the settings (and the cache keys) of before
+            for k in ("tip_levels", "tip_thrust_max_n", "tip_torque_ratio_m", "tip_pressure_patterns"):
+                d.pop(k)
+        else:
+            d["tip_pressure_patterns"] = [list(p) for p in self.tip_pressure_patterns]
         return d
 
 
@@ -101,6 +123,7 @@ class RunSpec:
     kind: str
     index: int
     pattern: tuple[int, ...] = ()
+    sign: int = 1  # "tip": the sign of the drag couple
 
 
 @dataclass
@@ -136,6 +159,9 @@ def training_runs(cfg: TrainingConfig) -> list[RunSpec]:
     ]
     runs += [RunSpec("sequence", len(runs) + i) for i in range(cfg.n_sequences)]
     runs += [RunSpec("hub", len(runs) + i) for i in range(cfg.n_hub_sequences)]
+    if cfg.tip_levels:
+        tips = [((), 1), ((), -1)] + [(p, 1) for p in cfg.tip_pressure_patterns]
+        runs += [RunSpec("tip", len(runs) + i, p, sg) for i, (p, sg) in enumerate(tips)]
     return runs
 
 
@@ -180,7 +206,7 @@ def _worker_plant(arm: ArmSpec):
 
         plant = arm.plant()
         configure_threads(plant.system.dofmap.n_reduced)
-        _WORKER.update(key=key, plant=plant, gravity=None)
+        _WORKER.update(key=key, plant=plant, gravity=None, tip_system=None)
     if _WORKER["gravity"] is None:
         _WORKER["gravity"] = _WORKER["plant"].equilibrium(load_steps=2)
     return _WORKER["plant"], _WORKER["gravity"]
@@ -227,6 +253,8 @@ def run_one(arm: ArmSpec, cfg: TrainingConfig, spec: RunSpec) -> dict[str, Any]:
                         continue
                     level = trial
                     keep(state, level, level * mask, np.zeros(3))
+        elif spec.kind == "tip":
+            _tip_run(plant, gravity, cfg, spec, keep)
         else:
             pressure = smooth_random(
                 rng, cfg.sequence_s, cfg.knot_s, np.zeros(4), np.full(4, cfg.p_max_pa), 0.0
@@ -263,10 +291,63 @@ def run_one(arm: ArmSpec, cfg: TrainingConfig, spec: RunSpec) -> dict[str, Any]:
     }
 
 
-def collect_snapshots(arm: ArmSpec, cfg: TrainingConfig, progress=None) -> Snapshots:
+def _tip_system(plant):
+    """The arm's System with the rotor's follower thrust and drag couple on the spine's tip
+    face (as softquad.quad.fem_arms builds them), cached per worker."""
+    if _WORKER.get("tip_system") is None:
+        from softquad.physics.follower import FollowerForceTerm
+        from softquad.quad.fem_arms import tip_axis_pairs
+        from softquad.quad.follower_couple import FollowerCoupleTerm
+        from softquad.system.system import System
+
+        model = plant.system.model
+        probe = model.probes[0]
+        off, o = {}, 0
+        for b in model.bodies:
+            off[b.name] = o
+            o += b.mesh.n_nodes
+        local = np.asarray(probe.frame_nodes, dtype=np.int64)
+        pairs = tip_axis_pairs(model.body(probe.body).mesh.points, local) + off[probe.body]
+        nodes = local + off[probe.body]
+        terms = [FollowerForceTerm("tip_thrust", 0, nodes, pairs), FollowerCoupleTerm("tip_drag", 1, nodes, pairs)]
+        _WORKER["tip_system"] = System(model, extra_terms=terms)
+    return _WORKER["tip_system"]
+
+
+def _tip_run(plant, gravity, cfg: TrainingConfig, spec: RunSpec, keep) -> None:
+    """Item 5 of the module doc: continuation in the thrust (an increment that fails is halved,
+    at most 4 times); every converged level is a snapshot (its time_s column holds T in N)."""
+    from softquad.integrators import Static
+    from softquad.model.state import Control
+
+    system = _tip_system(plant)
+    solver = Static(1)
+    mask = np.zeros(4)
+    mask[[c - 1 for c in spec.pattern]] = 0.5 * cfg.p_max_pa
+    state, level = gravity, 0.0
+    for k in range(1, cfg.tip_levels + 1):
+        target = k / cfg.tip_levels * cfg.tip_thrust_max_n
+        step, halvings = target - level, 0
+        while level < target:
+            trial = min(level + step, target)
+            s = trial / cfg.tip_thrust_max_n
+            loads = np.array([trial, spec.sign * cfg.tip_torque_ratio_m * trial])
+            new, report = solver.step(system, state, Control(s * mask, loads), 0.0)
+            if not report.ok:
+                halvings += 1
+                if halvings > 4:
+                    report.raise_for_status()
+                step *= 0.5
+                continue
+            state, level = new, trial
+            keep(state, level, s * mask, np.zeros(3))
+
+
+def collect_snapshots(arm: ArmSpec, cfg: TrainingConfig, progress=None, kinds=None) -> Snapshots:
     """Run every training run (in `cfg.workers` processes when > 1) and gather the snapshots.
-    progress: an object with update(n) (softquad.progress) or None."""
-    runs = training_runs(cfg)
+    progress: an object with update(n) (softquad.progress) or None; kinds: run only the runs
+    of these kinds (e.g. {"tip"}; their indices stay those of the whole set)."""
+    runs = [r for r in training_runs(cfg) if kinds is None or r.kind in kinds]
     results: list[dict[str, Any]] = []
     if cfg.workers == 1:
         for spec in runs:

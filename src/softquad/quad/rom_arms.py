@@ -1,0 +1,460 @@
+"""Reduced-order soft arms for the flying vehicle: RomArms, the four arms on one ROM basis.
+
+Each arm k is the reduced state (a_k, v_k) of one ROM (softquad.reduced) of the flying arm in
+its own frame (softquad.quad.rom_arm_ops: the operators, exact for the reconstructed field),
+placed on the hub as FemArms places its meshes: x_hub = o_k + R_k x_arm. The motor and
+propeller are the point mass on the tip face, inside the arm's consistent mass, as in FemArms
+(lumped_mass is zero). Per arm, in the arm frame (R = R_k, o = o_k; hub motion: gravity g, origin
+acceleration a_O, angular velocity w, angular acceleration alpha, all hub frame):
+
+  f(a) = B R^T (g - a_O - alpha x o - w x (w x o)) + sum_lm A_lm (e_lm + C_lm a)
+         - (2/h) sum_lm [w_k]_lm C_lm (a - a0) + V_t^T F_rotor(x_t(a)),
+  A = -[alpha_k] - [w_k]^2,  w_k = R^T w,  alpha_k = R^T alpha,
+
+the reduced consistent loads of softquad.physics.frame (uniform acceleration with gravity,
+Euler, centrifugal, Coriolis with implicit Euler's v = (x - x0)/h) and the follower rotor loads
+(thrust along the deformed tip axis, drag couple). One step is one converged implicit Euler
+step of all four arms together,
+
+  g_int(a) + M_r (a - a0 - h v0) / h^2 - f(a) - U K^-1 U^T (a - a0 - h v0) / h^2 = 0,
+
+with g_int the ECSW elastic + pressure gradient (ReducedModel.potential). The last term is
+the hub coupling of FemArms (couple_to_hub): the hub's reaction to the arms' own acceleration,
+implicit, with U = Phi^T M B(x_old) (4r x 6, from RomArmOperators.rigid_rows) and K the locked
+inertia. The Newton matrix, H + M_r/h^2 - df/da - U K^-1 U^T/h^2, is not symmetric (follower
+loads, Euler, Coriolis): it is solved by a dense LU (4r unknowns). The elastic and pressure
+tangent H (the costly part, ~7 ms per arm) and the rotor-load Jacobian are kept between steps
+(chord Newton) and refreshed when |R| contracts by less than `contraction` per iteration;
+the cheap parts (mass, frame terms, coupling) are rebuilt every step.
+
+The root wrench is the FEM one (softquad.quad.arm_system.ArmSystem.root_wrench) evaluated
+from reduced quantities: minus the sums over all nodes of inertia and external loads (their
+resultants follow from the mass moments of the reconstructed field, ArmInertia), plus the
+coupling's d'Alembert load, exactly as FemArms. Elastic and pressure forces are left out, as
+there: for the reconstructed field their resultants vanish identically.
+
+`arm_every = N > 1` steps the arms every N vehicle steps with h = N dt and moves the shape
+linearly from the last solution to the new one over the following N steps (velocity
+(a_new - a_old) / (N dt), consistent with the positions); the external part of the root
+wrench is re-evaluated every step, the inertia and coupling part of the block is held.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+
+from softquad.arm.scene import quad_placements
+from softquad.errors import ConvergenceError, SceneError
+from softquad.model.state import State
+from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
+from softquad.quad.coupling import locked_inertia
+from softquad.quad.mass import MassProperties
+from softquad.quad.params import VehicleParams
+from softquad.quad.rom_arm_ops import LEVI_CIVITA, RomArmOperators, flight_reduced_model
+from softquad.quad.rotation import cross, hat
+from softquad.reduced.model_file import ReducedModelFile
+
+__all__ = ["RomArms"]
+
+
+class RomArms:
+    """Four reduced-order arms in the hub frame (module docstring). rom: a ROM folder or file
+    of the single arm at `level` (default: softquad.reduced.arm_rom.default_rom(level))."""
+
+    carries_rotor_loads = True
+
+    def __init__(
+        self,
+        params: VehicleParams,
+        level: str = "coarse",
+        rom: str | Path | ReducedModelFile | None = None,
+        arm_every: int = 1,
+        rtol: float = 1e-8,
+        contraction: float = 0.5,
+        max_iterations: int = 40,
+    ):
+        layout = params.arms
+        if layout.count != 4:
+            raise SceneError(f"ROM arms: the PMSQ has 4 arms, the vehicle {layout.count}")
+        if np.any(layout.motor_offset_m):
+            raise SceneError("ROM arms put the motor on the tip face; set arms.motor_offset_m = [0, 0, 0]")
+        if int(arm_every) < 1:
+            raise SceneError(f"ROM arms: arm_every must be an integer >= 1, got {arm_every}")
+        if rom is None:
+            from softquad.reduced.arm_rom import default_rom
+
+            rom = default_rom(level)
+        self.system, self.model = flight_reduced_model(params, level, rom)
+        self.ops = RomArmOperators(self.system, self.model)
+        self.n_arms, self.level, self.r = 4, level, self.ops.r
+        self.arm_every = int(arm_every)
+        self.rtol, self.contraction, self.max_iterations = float(rtol), float(contraction), int(max_iterations)
+        pl = quad_placements(4, layout.frame_radius_m)
+        self.rotations = np.array([p.rotation() for p in pl])
+        self.offsets = np.array([np.zeros(3) if p.offset_m is None else np.asarray(p.offset_m, float) for p in pl])
+        self.hub: MassProperties | None = None
+        self.iterations = 0  # Newton iterations and tangent refreshes so far (diagnostics)
+        self.refreshes = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        z = np.zeros((4, self.r))
+        self.a, self.v = z.copy(), z.copy()
+        self.pressures = np.zeros((4, 4))
+        self.time = 0.0
+        self._slow: np.ndarray | None = None  # (4, r, r) kept H - dF_rotor/da
+        self._block: dict | None = None  # arm_every > 1: the current block
+        self._inertia: ArmInertia | None = None
+        self._last_loads: np.ndarray | None = None  # the loads of the last settle (ramp start)
+
+    def couple_to_hub(self, hub: MassProperties | None) -> None:
+        """Solve each step with the hub's six DOFs implicit (module docstring; as FemArms)."""
+        self.hub = hub
+
+    def save_state(self) -> dict:
+        s = {"a": self.a.copy(), "v": self.v.copy(), "time": self.time, "pressures": self.pressures.copy()}
+        if self._slow is not None:
+            s["slow"] = self._slow.copy()
+        if self._block is not None:
+            s.update({f"block_{k}": np.array(v) for k, v in self._block.items()})
+        return s
+
+    def restore_state(self, saved: dict) -> None:
+        self.a, self.v = np.array(saved["a"], float), np.array(saved["v"], float)
+        self.time = float(saved["time"])
+        self.pressures = np.array(saved["pressures"], float)
+        self._slow = np.array(saved["slow"], float) if "slow" in saved else None
+        keys = [k for k in saved if k.startswith("block_")]
+        self._block = {k[6:]: np.array(saved[k]) for k in keys} or None
+        self._inertia = None
+
+    # ------------------------------------------------------------------ geometry
+    def _to_hub(self, k: int, x: np.ndarray) -> np.ndarray:
+        return self.offsets[k] + x @ self.rotations[k].T
+
+    def rotor_positions(self) -> np.ndarray:
+        return np.array([self._to_hub(k, self.ops.rotor_point_axis(self.a[k])[0]) for k in range(4)])
+
+    def rotor_axes(self) -> np.ndarray:
+        return np.array([self.rotations[k] @ self.ops.rotor_point_axis(self.a[k])[1] for k in range(4)])
+
+    def lumped_mass(self) -> MassProperties:
+        return MassProperties.zero()
+
+    def mass_kg(self) -> float:
+        return 4.0 * self.ops.mass
+
+    def tip_displacements(self) -> np.ndarray:
+        return np.array([self.model.tip_displacements(a)[0] for a in self.a])
+
+    def positions(self) -> np.ndarray:
+        """(4 n, 3) reconstructed nodal positions, hub frame (arm 1 first, as FemArms)."""
+        return np.vstack([self._to_hub(k, self.model.positions(self.a[k])) for k in range(4)])
+
+    def velocities(self) -> np.ndarray:
+        """(4 n, 3) reconstructed nodal velocities relative to the hub, hub frame."""
+        return np.vstack([self.model.velocities(self.v[k]) @ self.rotations[k].T for k in range(4)])
+
+    def full_state(self) -> State:
+        """The reconstructed full State of the four arms (hub frame), for output and checks."""
+        return State(self.positions(), self.velocities(), self.time, None)
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(points (n, 3) m and rest points, hub frame; tets (k, nn) global; part (k,) = arm 1..4)."""
+        bodies = self.system.model.bodies
+        n = self.system.n_nodes
+        tets, parts, rest = [], [], []
+        for k in range(4):
+            off = k * n
+            for b in bodies:
+                tets.append(b.mesh.tets + off)
+                parts.append(np.full(b.mesh.n_tets, k + 1))
+                off += b.mesh.n_nodes
+            rest.append(self._to_hub(k, self.system.rest_positions))
+        return self.positions(), np.vstack(rest), np.vstack(tets), np.concatenate(parts)
+
+    # ------------------------------------------------------------------ inertia
+    def _arm_inertia(self, a: np.ndarray, v: np.ndarray, b: np.ndarray | None = None) -> ArmInertia:
+        """Moments of the four arms at a (velocities v), hub frame; b: second positions for the
+        cross second moment sum m_ij x_i(a) x_j(b)^T (default a)."""
+        ops = self.ops
+        m = ops.mass
+        s = np.zeros(3)
+        G = np.zeros((3, 3))
+        q = np.zeros(3)
+        h = np.zeros(3)
+        N = np.zeros((3, 3))
+        for k in range(4):
+            R, o = self.rotations[k], self.offsets[k]
+            bk = a[k] if b is None else b[k]
+            sa, sb = R @ ops.first_moment(a[k]), R @ ops.first_moment(bk)
+            qk = R @ (ops.B.T @ v[k])
+            Nl = ops.velocity_moment(a[k], v[k])
+            s += m * o + sa
+            G += m * np.outer(o, o) + np.outer(o, sb) + np.outer(sa, o) + R @ ops.cross_moment(a[k], bk) @ R.T
+            q += qk
+            h += cross(o, qk) + R @ np.einsum("klm,lm->k", LEVI_CIVITA, Nl)
+            N += np.outer(o, qk) + R @ Nl @ R.T
+        return ArmInertia(4 * m, s, G, q, h, N)
+
+    def inertia(self) -> ArmInertia:
+        if self._inertia is None:
+            self._inertia = self._arm_inertia(self.a, self.v)
+        return self._inertia
+
+    def _rigid_rows_hub(self, k: int, a: np.ndarray) -> np.ndarray:
+        """(6, r) of arm k, hub frame: [sum (M V d) ; sum x_hub x (M V d)] about the hub origin."""
+        P = self.ops.rigid_rows(a)
+        R, o = self.rotations[k], self.offsets[k]
+        F = R @ P[:3]
+        return np.vstack([F, hat(o) @ F + R @ P[3:]])
+
+    # ------------------------------------------------------------------ loads
+    def _arm_loads(self, motion: HubMotion, h: float | None):
+        """Per arm: the constant c_k and the matrix F_k of the frame loads c + F a (arm frame,
+        Coriolis from a0 = self.a with 1/h; none in statics)."""
+        w, al = np.asarray(motion.angular_velocity, float), np.asarray(motion.angular_acceleration, float)
+        b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
+        ops = self.ops
+        cs, Fs = [], []
+        for k in range(4):
+            R, o = self.rotations[k], self.offsets[k]
+            wk, ak = R.T @ w, R.T @ al
+            bu = R.T @ (b - cross(al, o) - cross(w, cross(w, o)))
+            Wk = hat(wk)
+            A = -hat(ak) - Wk @ Wk
+            c = ops.B @ bu + A.ravel() @ ops.flat_e
+            F = ops.field_matrix(A)
+            if h is not None and np.any(w):
+                Cw = ops.field_matrix(Wk)
+                F = F - (2.0 / h) * Cw
+                c = c + (2.0 / h) * Cw @ self.a[k]
+            cs.append(c)
+            Fs.append(F)
+        return cs, Fs
+
+    def _residual(self, a, cs, Fs, thrusts, torques, pressures, inert, rhs_const):
+        """Stacked residual (4r,), or None where an element inverts."""
+        out = np.empty(4 * self.r)
+        r = self.r
+        for k in range(4):
+            E, g, _ = self.model.potential(a[k], 1, pressures[k])
+            if not np.isfinite(E):
+                return None
+            tip, _ = self.ops.tip_load(a[k], thrusts[k], torques[k])
+            out[k * r : (k + 1) * r] = g - cs[k] - Fs[k] @ a[k] - tip
+        if inert is not None:
+            out += inert @ (a.ravel() - rhs_const)
+        return out
+
+    def _refresh(self, a, thrusts, torques, pressures, shift) -> None:
+        """The kept slow part of the Newton matrix at a: tangent minus the rotor-load Jacobian.
+        A pressure stiffness that makes the tangent (plus the step's mass shift) indefinite is
+        replaced by its PSD part, as RomArmPlant does (the solution does not change)."""
+        slow = np.empty((4, self.r, self.r))
+        for k in range(4):
+            H_el, H_p = self.model.tangent_parts(a[k], pressures[k])
+            H = H_el
+            if H_p is not None:
+                try:
+                    np.linalg.cholesky(H_el + H_p + shift)
+                    H = H_el + H_p
+                except np.linalg.LinAlgError:
+                    lam, Q = np.linalg.eigh(H_p)
+                    H = H_el + (Q * np.maximum(lam, 0.0)) @ Q.T
+            _, J = self.ops.tip_load(a[k], thrusts[k], torques[k], jacobian=True)
+            slow[k] = H - J
+        self._slow = slow
+        self.refreshes += 1
+
+    # ------------------------------------------------------------------ the solve
+    def _solve(self, motion, thrusts, torques, pressures, h: float | None):
+        """Static (h None) or one implicit Euler step of size h, all four arms; returns a1."""
+        r = self.r
+        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
+        pressures = np.asarray(pressures, float).reshape(4, 4)
+        cs, Fs = self._arm_loads(motion, h)
+        inert = rhs_const = None
+        U = K = None
+        shift = 0.0
+        if h is not None:
+            Mr = self.ops.reduced_mass / h**2
+            shift = Mr
+            inert = np.kron(np.eye(4), Mr)
+            if self.hub is not None:
+                U = np.vstack([self._rigid_rows_hub(k, self.a[k]).T for k in range(4)])  # (4r, 6)
+                K = locked_inertia(self.hub, self.inertia())
+                inert = inert - U @ np.linalg.solve(K, U.T) / h**2
+            rhs_const = (self.a + h * self.v).ravel()
+            a = self.a + h * self.v
+        else:
+            a = self.a.copy()
+        if self._slow is None:
+            self._refresh(a, thrusts, torques, pressures, shift)
+
+        def matrix():
+            assert self._slow is not None
+            J = np.zeros((4 * r, 4 * r))
+            for k in range(4):
+                J[k * r : (k + 1) * r, k * r : (k + 1) * r] = self._slow[k] - Fs[k]
+            return J if inert is None else J + inert
+
+        res = self._residual(a, cs, Fs, thrusts, torques, pressures, inert, rhs_const)
+        if res is None:
+            raise ConvergenceError("ROM arms: an element of the start shape is inverted")
+        scale = sum(np.linalg.norm(c) for c in cs) + float(np.linalg.norm(thrusts)) + np.linalg.norm(res)
+        tol = max(self.rtol * scale, 1e-14)
+        lu = sla.lu_factor(matrix())
+        fresh = False
+        rn = float(np.linalg.norm(res))
+        for _ in range(self.max_iterations):
+            if rn <= tol:
+                return a
+            self.iterations += 1
+            d = -sla.lu_solve(lu, res).reshape(4, r)
+            step, accepted = 1.0, False
+            for _ in range(12):  # backtracking on |R| (non-conservative loads: no energy)
+                trial = a + step * d
+                rt = self._residual(trial, cs, Fs, thrusts, torques, pressures, inert, rhs_const)
+                if rt is not None and np.linalg.norm(rt) < (1.0 - 1e-4 * step) * rn:
+                    accepted = True
+                    break
+                step *= 0.5
+            if not accepted:
+                if fresh:
+                    break
+                self._refresh(a, thrusts, torques, pressures, shift)
+                lu, fresh = sla.lu_factor(matrix()), True
+                continue
+            assert rt is not None
+            rn_new = float(np.linalg.norm(rt))
+            a, res = trial, rt
+            if rn_new > self.contraction * rn and rn_new > tol:  # slow contraction: refresh
+                self._refresh(a, thrusts, torques, pressures, shift)
+                lu, fresh = sla.lu_factor(matrix()), True
+            else:
+                fresh = False
+            rn = rn_new
+        if rn <= tol:
+            return a
+        raise ConvergenceError(
+            f"ROM arms: Newton did not converge at t = {self.time:.6g} s (|R| = {rn:.3e}, tolerance "
+            f"{tol:.3e}); try a smaller step (--arm-rate) or the FEM arms"
+        )
+
+    # ------------------------------------------------------------------ root wrench
+    def _external_wrench(self, motion: HubMotion, thrusts, torques, inert: ArmInertia) -> np.ndarray:
+        """(6,) resultant and moment about the hub origin of every external nodal load: the
+        uniform field, Euler, centrifugal and Coriolis (from the moments) and the rotor loads."""
+        b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
+        al = np.asarray(motion.angular_acceleration, float)
+        J = inert.inertia_about_origin
+        W = inert.velocity_loads(np.asarray(motion.angular_velocity, float))
+        W[:3] += inert.mass * b - cross(al, inert.first_moment)
+        W[3:] += cross(inert.first_moment, b) - J @ al
+        pts, axes = self.rotor_positions(), self.rotor_axes()
+        forces = np.asarray(thrusts, float)[:, None] * axes
+        W[:3] += forces.sum(axis=0)
+        W[3:] += (cross(pts, forces) + np.asarray(torques, float)[:, None] * axes).sum(axis=0)
+        return W
+
+    def _result(self, W: np.ndarray) -> ArmStepResult:
+        return ArmStepResult(W[:3].copy(), W[3:].copy(), self.tip_displacements())
+
+    # ------------------------------------------------------------------ ArmSet
+    def settle(self, motion: HubMotion, rotor_thrusts_n, rotor_torques_nm, cavity_pressures_pa) -> ArmStepResult:
+        p = np.asarray(cavity_pressures_pa, float).reshape(4, 4)
+        target = _loads(motion, rotor_thrusts_n, rotor_torques_nm, p)
+        start = self._last_loads if self._last_loads is not None else np.zeros_like(target)
+        a0 = self.a.copy()
+        for levels in (1, 4, 16, 64):  # as FemArms: ramp the loads when one solve fails
+            self.a = a0.copy()
+            try:
+                for j in range(1, levels + 1):
+                    self.a = self._solve(*_unpack(start + (j / levels) * (target - start)), None)
+                break
+            except ConvergenceError:
+                self._slow = None
+                if levels == 64:
+                    self.a = a0
+                    raise
+        self._last_loads = target
+        self.v = np.zeros_like(self.a)
+        self.pressures = p.copy()
+        self._inertia = None
+        self._block = None
+        return self._result(self._external_wrench(motion, rotor_thrusts_n, rotor_torques_nm, self.inertia()))
+
+    def step(
+        self, motion: HubMotion, rotor_thrusts_n, rotor_torques_nm, cavity_pressures_pa, dt
+    ) -> ArmStepResult:
+        p = np.asarray(cavity_pressures_pa, float).reshape(4, 4)
+        if self.arm_every == 1:
+            held = self._implicit_step(motion, rotor_thrusts_n, rotor_torques_nm, p, dt)
+        else:
+            held = self._block_step(motion, rotor_thrusts_n, rotor_torques_nm, p, dt)
+        self.time += dt
+        self.pressures = p.copy()
+        W = self._external_wrench(motion, rotor_thrusts_n, rotor_torques_nm, self.inertia())
+        return self._result(W + held)
+
+    def _implicit_step(self, motion, thrusts, torques, p, h) -> np.ndarray:
+        """One implicit Euler step of size h; sets (a, v); returns the inertia + coupling
+        part (6,) of the root wrench (module docstring)."""
+        a0, v0 = self.a.copy(), self.v.copy()
+        old = self.inertia()
+        a1 = self._solve(motion, thrusts, torques, p, h)
+        d = a1 - a0 - h * v0
+        held = np.zeros(6)
+        for k in range(4):
+            held -= self._rigid_rows_hub(k, a1[k]) @ d[k] / h**2
+        if self.hub is not None:
+            U_T_d = sum(self._rigid_rows_hub(k, a0[k]) @ d[k] for k in range(4))
+            A_rel = -np.linalg.solve(locked_inertia(self.hub, old), U_T_d) / h**2
+            new = self._arm_inertia(a1, np.zeros_like(a1), a0)  # cross moment x_new, x_old
+            lin, ang = A_rel[:3], A_rel[3:]
+            Gno = new.second_moment
+            held[:3] -= new.mass * lin + cross(ang, old.first_moment)
+            held[3:] -= cross(new.first_moment, lin) + ang * np.trace(Gno) - Gno.T @ ang
+        self.a, self.v = a1, (a1 - a0) / h
+        self._inertia = None
+        return held
+
+    def _block_step(self, motion, thrusts, torques, p, dt) -> np.ndarray:
+        N = self.arm_every
+        blk = self._block
+        if blk is None or int(blk["since"]) >= N:
+            a_from = self.a.copy()
+            held = self._implicit_step(motion, thrusts, torques, p, N * dt)
+            blk = {"from": a_from, "to": self.a.copy(), "vel": self.v.copy(), "held": held, "since": 0}
+        blk["since"] = int(blk["since"]) + 1
+        s = blk["since"] / N
+        self.a = blk["from"] + s * (blk["to"] - blk["from"])
+        self.v = np.array(blk["vel"], float)
+        self._block = blk
+        self._inertia = None
+        return np.array(blk["held"], float)
+
+
+def _loads(motion: HubMotion, thrusts, torques, pressures) -> np.ndarray:
+    """The loads of a solve as one vector (for the load ramp of settle)."""
+    return np.concatenate(
+        [
+            motion.linear_acceleration,
+            motion.angular_velocity,
+            motion.angular_acceleration,
+            motion.gravity,
+            np.asarray(thrusts, float),
+            np.asarray(torques, float),
+            np.asarray(pressures, float).ravel(),
+        ]
+    )
+
+
+def _unpack(x: np.ndarray):
+    motion = HubMotion(x[0:3], x[3:6], x[6:9], x[9:12])
+    return motion, x[12:16], x[16:20], x[20:36].reshape(4, 4)
