@@ -199,3 +199,93 @@ def test_root_wrench_and_inertia_equal_the_full_model_on_the_reconstructed_field
     np.testing.assert_allclose(result.root_force_n, F, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(result.root_torque_nm, M, rtol=0, atol=1e-9 * scale)
     assert np.linalg.norm(np.concatenate([new.velocities.ravel()])) > 0  # the arms did move
+
+
+def free_params(params):
+    """No gravity, rotors that can stop (zero thrust)."""
+    return dataclasses.replace(
+        params, gravity_m_s2=0.0, rotor=dataclasses.replace(params.rotor, speed_min_rad_s=0.0)
+    )
+
+
+def world_momentum(quad, mass_full):
+    """Total P and L about the composite com, node by node from the reconstructed world
+    positions and velocities with the full consistent mass (independent of softquad.quad.coupling)."""
+    s, arms = quad.state, quad.arms
+    R, c, ch = s.rotation, s.position, quad.rigid.com
+    w = s.angular_velocity
+    full = arms.full_state()
+    x, v = full.positions, full.velocities
+    r = c - R @ ch + x @ R.T
+    VO = R.T @ s.velocity + np.cross(ch, w)
+    u = (VO + np.cross(w, x) + v) @ R.T
+    Mu = (mass_full @ u.ravel()).reshape(-1, 3)
+    mu = np.asarray(mass_full.sum(axis=1)).ravel()[::3]
+    com = (quad.rigid.mass * c + mu @ r) / (quad.rigid.mass + mu.sum())
+    P = quad.rigid.mass * s.velocity + Mu.sum(0)
+    L = np.cross(c - com, quad.rigid.mass * s.velocity) + R @ quad.rigid.inertia @ w
+    L += np.cross(r - com, Mu).sum(0)
+    return P, L
+
+
+@pytest.mark.parametrize("arm_every", [1, 4])
+def test_free_floating_vehicle_with_actuated_rom_arms_conserves_momentum(params, rom_dir, arm_every):
+    import scipy.sparse as sp
+
+    from softquad.quad.dynamics import HubState
+    from softquad.quad.rotation import quat_from_rotvec
+
+    p = free_params(params)
+    arms = RomArms(p, level="tiny", rom=rom_dir, arm_every=arm_every)
+    quad = Quadrotor(p, arms)
+    mass_full = sp.block_diag([arms.system.mass_full] * 4, format="csr")
+    start = HubState(
+        np.array([0.1, -0.2, 1.0]),
+        quat_from_rotvec(np.array([0.2, -0.1, 0.4])),
+        np.array([0.05, 0.02, -0.03]),
+        np.array([0.3, -0.2, 0.8]),
+        np.zeros(4),
+    )
+    quad.reset(start)
+    P0, L0 = world_momentum(quad, mass_full)
+    dP = dL = 0.0
+    steps, dt = 40, 2e-3
+    for k in range(steps):
+        ramp = min((k + 1) / steps, 1.0)
+        pr = np.zeros((4, 4))
+        pr[0] = [0.0, 1.0e5 * ramp, 0.0, 1.0e5 * ramp]  # arm 1 bends sideways
+        pr[1] = [8.0e4 * ramp, 0.0, 0.0, 0.0]  # arm 2 down and sideways
+        quad.step(np.zeros(4), dt, pr)
+        P, L = world_momentum(quad, mass_full)
+        dP, dL = max(dP, np.linalg.norm(P - P0)), max(dL, np.linalg.norm(L - L0))
+    dP, dL = dP / np.linalg.norm(P0), dL / np.linalg.norm(L0)
+    print(f"ROM arms, arm_every {arm_every}: |dP|/|P| = {dP:.2e}, |dL|/|L| = {dL:.2e}")
+    assert np.linalg.norm(arms.tip_displacements()[0]) > 1e-3  # the arms did morph (m)
+    assert dP < 1e-6 and dL < 1e-6
+
+
+def test_hover_flight_with_rom_arms_stays_at_hover(params, rom_dir, tmp_path):
+    from softquad.quad.runner import run_scenario
+
+    arms = RomArms(params, level="tiny", rom=rom_dir)
+    summary = run_scenario("hover", tmp_path, arms=arms, duration=0.1, plots=False)
+    print({k: summary[k] for k in ("max_position_error_m", "max_attitude_error_deg", "max_tip_deflection_m")})
+    assert summary["arms"] == "RomArms" and summary["n_steps"] == 50
+    assert summary["max_tip_deflection_m"] > 1e-3  # hovering on deflected arms
+    assert summary["max_position_error_m"] < 1e-9
+    assert summary["max_attitude_error_deg"] < 1e-6
+
+
+def test_fly_cli_with_rom_arms(rom_dir, tmp_path):
+    import json
+
+    from softquad.cli_fly import main
+
+    out = tmp_path / "run"
+    argv = ["hover", "--out", str(out), "--arms", "rom", "--level", "tiny", "--rom", str(rom_dir)]
+    assert main([*argv, "--duration", "0.02", "--no-plots", "--pvd-rate", "100", "-q", "--arm-rate", "250"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["arms"] == "RomArms" and summary["arm_every"] == 2 and summary["arm_rate_hz"] == 250
+    assert (out / "vehicle.pvd").is_file()
+    assert main([*argv, "--duration", "0.02", "--no-plots", "-q", "--arm-rate", "300"]) == 2  # 300 does not divide 500
+    assert main(["hover", "--out", str(out), "--arm-rate", "100", "-q"]) == 2  # rigid arms: no arm rate

@@ -89,6 +89,9 @@ class RomArms:
             rom = default_rom(level)
         self.system, self.model = flight_reduced_model(params, level, rom)
         self.ops = RomArmOperators(self.system, self.model)
+        # The size of a (mass-weighted units): sqrt(arm mass) x the arm's length scale, as
+        # RomArmPlant; Newton steps below 1e-12 of it are round-off.
+        self._length_scale = float(np.sqrt(self.ops.mass) * self.system.length_scale)
         self.n_arms, self.level, self.r = 4, level, self.ops.r
         self.arm_every = int(arm_every)
         self.rtol, self.contraction, self.max_iterations = float(rtol), float(contraction), int(max_iterations)
@@ -238,18 +241,26 @@ class RomArms:
         return cs, Fs
 
     def _residual(self, a, cs, Fs, thrusts, torques, pressures, inert, rhs_const):
-        """Stacked residual (4r,), or None where an element inverts."""
-        out = np.empty(4 * self.r)
+        """(stacked residual (4r,), internal + inertia energy, stacked external load (4r,)), or
+        None where an element inverts."""
         r = self.r
+        res = np.empty(4 * r)
+        ext = np.empty(4 * r)
+        energy = 0.0
         for k in range(4):
             E, g, _ = self.model.potential(a[k], 1, pressures[k])
             if not np.isfinite(E):
                 return None
             tip, _ = self.ops.tip_load(a[k], thrusts[k], torques[k])
-            out[k * r : (k + 1) * r] = g - cs[k] - Fs[k] @ a[k] - tip
+            ext[k * r : (k + 1) * r] = cs[k] + Fs[k] @ a[k] + tip
+            res[k * r : (k + 1) * r] = g
+            energy += E
         if inert is not None:
-            out += inert @ (a.ravel() - rhs_const)
-        return out
+            d = a.ravel() - rhs_const
+            Id = inert @ d
+            res += Id
+            energy += 0.5 * float(d @ Id)
+        return res - ext, energy, ext
 
     def _refresh(self, a, thrusts, torques, pressures, shift) -> None:
         """The kept slow part of the Newton matrix at a: tangent minus the rotor-load Jacobian.
@@ -303,9 +314,10 @@ class RomArms:
                 J[k * r : (k + 1) * r, k * r : (k + 1) * r] = self._slow[k] - Fs[k]
             return J if inert is None else J + inert
 
-        res = self._residual(a, cs, Fs, thrusts, torques, pressures, inert, rhs_const)
-        if res is None:
+        out = self._residual(a, cs, Fs, thrusts, torques, pressures, inert, rhs_const)
+        if out is None:
             raise ConvergenceError("ROM arms: an element of the start shape is inverted")
+        res, energy, ext = out
         scale = sum(np.linalg.norm(c) for c in cs) + float(np.linalg.norm(thrusts)) + np.linalg.norm(res)
         tol = max(self.rtol * scale, 1e-14)
         lu = sla.lu_factor(matrix())
@@ -316,23 +328,17 @@ class RomArms:
                 return a
             self.iterations += 1
             d = -sla.lu_solve(lu, res).reshape(4, r)
-            step, accepted = 1.0, False
-            for _ in range(12):  # backtracking on |R| (non-conservative loads: no energy)
-                trial = a + step * d
-                rt = self._residual(trial, cs, Fs, thrusts, torques, pressures, inert, rhs_const)
-                if rt is not None and np.linalg.norm(rt) < (1.0 - 1e-4 * step) * rn:
-                    accepted = True
-                    break
-                step *= 0.5
-            if not accepted:
+            if float(np.abs(d).max()) <= 1e-12 * self._length_scale:  # at round-off
+                return a + d
+            trial, out = self._line_search(a, d, res, energy, ext, rn, (cs, Fs, thrusts, torques, pressures, inert, rhs_const))
+            if out is None:
                 if fresh:
                     break
                 self._refresh(a, thrusts, torques, pressures, shift)
                 lu, fresh = sla.lu_factor(matrix()), True
                 continue
-            assert rt is not None
-            rn_new = float(np.linalg.norm(rt))
-            a, res = trial, rt
+            a, (res, energy, ext) = trial, out
+            rn_new = float(np.linalg.norm(res))
             if rn_new > self.contraction * rn and rn_new > tol:  # slow contraction: refresh
                 self._refresh(a, thrusts, torques, pressures, shift)
                 lu, fresh = sla.lu_factor(matrix()), True
@@ -345,6 +351,27 @@ class RomArms:
             f"ROM arms: Newton did not converge at t = {self.time:.6g} s (|R| = {rn:.3e}, tolerance "
             f"{tol:.3e}); try a smaller step (--arm-rate) or the FEM arms"
         )
+
+    def _line_search(self, a, d, res, energy, ext, rn, args):
+        """Backtracking along d on the frozen-load energy (the loads held at a, as the full
+        solver treats follower loads, softquad.solvers.newton): Pi(a') + inertia - f(a) . a'.
+        Near the minimum, where the predicted decrease is below the energy's round-off, and
+        where d is no descent direction of it, a smaller |R| is the test instead."""
+        slope = float(res @ d.ravel())
+        base = energy - float(ext @ a.ravel())
+        step = 1.0
+        for _ in range(20):
+            trial = a + step * d
+            out = self._residual(trial, *args)
+            if out is not None:
+                e_t = out[1] - float(ext @ trial.ravel())
+                smaller = float(np.linalg.norm(out[0])) < rn
+                if slope < 0 and e_t <= base + 1e-4 * step * slope:
+                    return trial, out
+                if (slope >= 0 or -slope <= 1e-13 * abs(base)) and smaller:
+                    return trial, out
+            step *= 0.5
+        return a, None
 
     # ------------------------------------------------------------------ root wrench
     def _external_wrench(self, motion: HubMotion, thrusts, torques, inert: ArmInertia) -> np.ndarray:
@@ -371,15 +398,19 @@ class RomArms:
         target = _loads(motion, rotor_thrusts_n, rotor_torques_nm, p)
         start = self._last_loads if self._last_loads is not None else np.zeros_like(target)
         a0 = self.a.copy()
-        for levels in (1, 4, 16, 64):  # as FemArms: ramp the loads when one solve fails
-            self.a = a0.copy()
+        # Continuation from the last loads applied: a failed increment is halved (down to
+        # 1/1024 of the way), a converged one doubles the next.
+        level, inc = 0.0, 1.0
+        while level < 1.0:
+            trial = min(level + inc, 1.0)
+            keep = self.a.copy()
             try:
-                for j in range(1, levels + 1):
-                    self.a = self._solve(*_unpack(start + (j / levels) * (target - start)), None)
-                break
+                self.a = self._solve(*_unpack(start + trial * (target - start)), None)
+                level, inc = trial, 2.0 * inc
             except ConvergenceError:
-                self._slow = None
-                if levels == 64:
+                self.a, self._slow = keep, None
+                inc *= 0.5
+                if inc < 1.0 / 1024:
                     self.a = a0
                     raise
         self._last_loads = target
