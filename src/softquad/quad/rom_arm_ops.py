@@ -119,6 +119,7 @@ class RomArmOperators:
         self.Leps = np.einsum("klm,lmij->kij", LEVI_CIVITA, self.C)  # (3, r, r): row a^T Leps[k]
         self.flat_C = self.C.reshape(9, r * r)
         self.flat_e = self.e.reshape(9, r)
+        self.stacked_C = np.ascontiguousarray(self.C.reshape(9, r, r).transpose(1, 0, 2).reshape(r, 9 * r))
         self._tip_face()
 
     # ------------------------------------------------------------------ the tip face
@@ -167,6 +168,23 @@ class RomArmOperators:
         if torque != 0.0:
             J = J + self.couple_term.jacobian(xt, torque)
         return f, self.Vt.T @ (J @ self.Vt)
+
+    def tip_loads(self, a: np.ndarray, thrusts: np.ndarray, torques: np.ndarray) -> np.ndarray:
+        """(n_arms, r): tip_load of every arm at once (rows of a), the same formulas
+        (FollowerForceTerm.force, FollowerCoupleTerm.force) on stacked arrays."""
+        n_arms = len(a)
+        xt = self.xt0 + (a @ self.Vt.T).reshape(n_arms, -1, 3)
+        pairs = self.pairs_local
+        S = (xt[:, pairs[:, 1]] - xt[:, pairs[:, 0]]).sum(axis=1)
+        n = S / np.linalg.norm(S, axis=1, keepdims=True)
+        load = xt[:, self.load_local]
+        d = load - load.mean(axis=1, keepdims=True)
+        Ip = np.einsum("kmi,kmi->k", d, d)[:, None, None] * np.eye(3) - np.einsum("kmi,kmj->kij", d, d)
+        w = np.asarray(torques, float)[:, None] * np.linalg.solve(Ip, n[:, :, None])[:, :, 0]
+        F = np.zeros_like(xt)
+        F[:, self.load_local] = (np.asarray(thrusts, float) / len(self.load_local))[:, None, None] * n[:, None, :]
+        F[:, self.load_local] += np.cross(w[:, None, :], d)
+        return F.reshape(n_arms, -1) @ self.Vt
 
     # ------------------------------------------------------------------ linear fields
     def field_load(self, A: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -113,6 +113,7 @@ class RomArms:
         self._block: dict | None = None  # arm_every > 1: the current block
         self._inertia: ArmInertia | None = None
         self._last_loads: np.ndarray | None = None  # the loads of the last settle (ramp start)
+        self._poses: tuple | None = None
 
     def couple_to_hub(self, hub: MassProperties | None) -> None:
         """Solve each step with the hub's six DOFs implicit (module docstring; as FemArms)."""
@@ -139,11 +140,21 @@ class RomArms:
     def _to_hub(self, k: int, x: np.ndarray) -> np.ndarray:
         return self.offsets[k] + x @ self.rotations[k].T
 
+    def _rotor_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(points, axes) of the rotors, hub frame; cached for the current a (the vehicle asks
+        for them several times per step)."""
+        if self._poses is None or self._poses[0] is not self.a:
+            pa = [self.ops.rotor_point_axis(self.a[k]) for k in range(4)]
+            pts = np.array([self._to_hub(k, pa[k][0]) for k in range(4)])
+            axes = np.array([self.rotations[k] @ pa[k][1] for k in range(4)])
+            self._poses = (self.a, pts, axes)
+        return self._poses[1], self._poses[2]
+
     def rotor_positions(self) -> np.ndarray:
-        return np.array([self._to_hub(k, self.ops.rotor_point_axis(self.a[k])[0]) for k in range(4)])
+        return self._rotor_poses()[0].copy()
 
     def rotor_axes(self) -> np.ndarray:
-        return np.array([self.rotations[k] @ self.ops.rotor_point_axis(self.a[k])[1] for k in range(4)])
+        return self._rotor_poses()[1].copy()
 
     def lumped_mass(self) -> MassProperties:
         return MassProperties.zero()
@@ -183,26 +194,27 @@ class RomArms:
     # ------------------------------------------------------------------ inertia
     def _arm_inertia(self, a: np.ndarray, v: np.ndarray, b: np.ndarray | None = None) -> ArmInertia:
         """Moments of the four arms at a (velocities v), hub frame; b: second positions for the
-        cross second moment sum m_ij x_i(a) x_j(b)^T (default a)."""
+        cross second moment sum m_ij x_i(a) x_j(b)^T (default a). All arms at once (a handful
+        of array calls: the vehicle asks for this every step)."""
         ops = self.ops
-        m = ops.mass
-        s = np.zeros(3)
-        G = np.zeros((3, 3))
-        q = np.zeros(3)
-        h = np.zeros(3)
-        N = np.zeros((3, 3))
-        for k in range(4):
-            R, o = self.rotations[k], self.offsets[k]
-            bk = a[k] if b is None else b[k]
-            sa, sb = R @ ops.first_moment(a[k]), R @ ops.first_moment(bk)
-            qk = R @ (ops.B.T @ v[k])
-            Nl = ops.velocity_moment(a[k], v[k])
-            s += m * o + sa
-            G += m * np.outer(o, o) + np.outer(o, sb) + np.outer(sa, o) + R @ ops.cross_moment(a[k], bk) @ R.T
-            q += qk
-            h += cross(o, qk) + R @ np.einsum("klm,lm->k", LEVI_CIVITA, Nl)
-            N += np.outer(o, qk) + R @ Nl @ R.T
-        return ArmInertia(4 * m, s, G, q, h, N)
+        m, R, o = ops.mass, self.rotations, self.offsets
+        b = a if b is None else b
+        sa = np.einsum("kij,kj->ki", R, ops.S0 + a @ ops.B)  # (4, 3) R s_loc
+        sb = sa if b is a else np.einsum("kij,kj->ki", R, ops.S0 + b @ ops.B)
+        ea = (a @ ops.flat_e.T).reshape(4, 3, 3)
+        eb = ea if b is a else (b @ ops.flat_e.T).reshape(4, 3, 3)
+        Ca = (a @ ops.stacked_C).reshape(4, 9, self.r)  # a^T C_lm for every (l, m)
+        G_loc = ops.G0 + eb.transpose(0, 2, 1) + ea + np.einsum("knr,kr->kn", Ca, b).reshape(4, 3, 3)
+        N_loc = (v @ ops.flat_e.T).reshape(4, 3, 3).transpose(0, 2, 1) + np.einsum("knr,kr->kn", Ca, v).reshape(4, 3, 3)
+        q = np.einsum("kij,kj->ki", R, v @ ops.B)  # (4, 3)
+        RGR = np.einsum("kij,kjl,kml->im", R, G_loc, R)
+        RNR = np.einsum("kij,kjl,kml->im", R, N_loc, R)
+        h_loc = np.einsum("klm,alm->ak", LEVI_CIVITA, N_loc)
+        s_tot = m * o.sum(axis=0) + sa.sum(axis=0)
+        G = m * o.T @ o + o.T @ sb + sa.T @ o + RGR
+        h = cross(o, q).sum(axis=0) + np.einsum("kij,kj->i", R, h_loc)
+        N = o.T @ q + RNR
+        return ArmInertia(4 * m, s_tot, G, q.sum(axis=0), h, N)
 
     def inertia(self) -> ArmInertia:
         if self._inertia is None:
@@ -247,12 +259,12 @@ class RomArms:
         res = np.empty(4 * r)
         ext = np.empty(4 * r)
         energy = 0.0
+        tips = self.ops.tip_loads(a, thrusts, torques)
         for k in range(4):
             E, g, _ = self.model.potential(a[k], 1, pressures[k])
             if not np.isfinite(E):
                 return None
-            tip, _ = self.ops.tip_load(a[k], thrusts[k], torques[k])
-            ext[k * r : (k + 1) * r] = cs[k] + Fs[k] @ a[k] + tip
+            ext[k * r : (k + 1) * r] = cs[k] + Fs[k] @ a[k] + tips[k]
             res[k * r : (k + 1) * r] = g
             energy += E
         if inert is not None:

@@ -192,9 +192,9 @@ def run_scenario(
     setup = time.perf_counter() - wall
     t_end = scenario.duration_s if duration is None else float(duration)
     callback = _callbacks(vehicle, out, params.control.dt, t_end, pvd_rate_hz, progress)
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     log = fly(vehicle, scenario.trajectory, t_end, mixer, scenario.pressure, callback)
-    wall = time.perf_counter() - wall
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     nominal = vehicle.nominal_rotor_positions()
     summary = {
         "scenario": scenario.name,
@@ -211,6 +211,7 @@ def run_scenario(
         "setup_time_s": setup,
         "wall_time_s": wall,
         "wall_s_per_simulated_s": wall / t_end,
+        "cpu_s_per_simulated_s": cpu / t_end,  # this process, all its threads, the flight loop
     }
     if hasattr(arm_set, "update_every"):
         summary["update_every"] = arm_set.update_every
