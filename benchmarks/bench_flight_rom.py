@@ -6,10 +6,11 @@
 For each arm rate it flies the scenario (run_scenario, control at the vehicle's 500 Hz, no
 plots, no PVD) and reports, per simulated second, the flight loop's wall time and this
 process's CPU time over the loop (summary.json's cpu_s_per_simulated_s, time.process_time:
-all threads of this process), plus the setup (ROM load, hover trim). The first rate is the reference: for every other rate the
-largest difference over the run of the hub position (m), attitude (deg) and tip displacement
-(m) against it, from the trajectory CSVs (same control steps). The load average is printed:
-on a shared machine the wall times are provisional. Results also go to OUT/results.json.
+all threads of this process), plus the setup (ROM load, hover trim). The first rate is the
+reference: for every other rate the largest difference over the run of the hub position
+(m), attitude (deg) and tip displacement (m) against it, from the trajectory CSVs (same
+control steps). The load average is printed: on a shared machine the wall times are
+provisional. Results also go to OUT/results.json.
 """
 
 from __future__ import annotations
@@ -80,14 +81,18 @@ def main(argv: list[str] | None = None) -> int:
             ref = traj
         else:
             pos = np.stack([traj[c] - ref[c] for c in ("x_m", "y_m", "z_m")], axis=1)
-            tips = np.stack([traj[f"tip{k}_d{c}_m"] - ref[f"tip{k}_d{c}_m"] for k in range(1, 5) for c in "xyz"], 1)
+            tips = np.stack(
+                [traj[f"tip{k}_d{c}_m"] - ref[f"tip{k}_d{c}_m"] for k in range(1, 5) for c in "xyz"], 1
+            )
             row["max_position_difference_m"] = float(np.linalg.norm(pos, axis=1).max())
             row["max_attitude_difference_deg"] = float(attitude_difference_deg(traj, ref).max())
             row["max_tip_difference_m"] = float(np.abs(tips).max())
         rows.append(row)
         print(json.dumps(row), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps({"args": vars(args) | {"out": str(args.out)}, "rows": rows}, indent=2))
+    (args.out / "results.json").write_text(
+        json.dumps({"args": vars(args) | {"out": str(args.out)}, "rows": rows}, indent=2)
+    )
     return 0
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from softquad.arm.scene import build_arm_scene
 from softquad.integrators import Static
-from softquad.model.state import Control, FrameMotion, State
+from softquad.model.state import Control
 from softquad.physics.follower import FollowerForceTerm
 from softquad.quad.arms import ArmSet, HubMotion
 from softquad.quad.coupling import locked_inertia
@@ -72,7 +72,8 @@ def fem_static_tip(params, thrust, torque):
     scene = build_arm_scene(geometry, "tiny", params.arms.materials, n_arms=1, gravity=g)
     model = scene.model
     probe = model.probes[0]
-    off = dict(zip([b.name for b in model.bodies], np.cumsum([0] + [b.mesh.n_nodes for b in model.bodies])))
+    sizes = [b.mesh.n_nodes for b in model.bodies]
+    off = dict(zip([b.name for b in model.bodies], np.cumsum([0, *sizes[:-1]]), strict=True))
     local = np.asarray(probe.frame_nodes)
     pairs = tip_axis_pairs(model.body(probe.body).mesh.points, local) + off[probe.body]
     nodes = local + off[probe.body]
@@ -80,7 +81,9 @@ def fem_static_tip(params, thrust, torque):
     system = System(model, extra_terms=terms)
     state = system.rest_state()
     for s in np.linspace(0.25, 1.0, 4):
-        state, report = Static().step(system, state, Control(np.zeros(4), s * np.array([thrust, torque])), 0.0)
+        state, report = Static().step(
+            system, state, Control(np.zeros(4), s * np.array([thrust, torque])), 0.0
+        )
         report.raise_for_status()
     p = system.probes
     x = state.positions
@@ -96,7 +99,9 @@ def test_rom_arms_implement_the_protocol(params, arms):
 def test_settle_matches_the_static_fem_solve_under_hover_loads(params, arms):
     thrusts, torques = hover_loads(params)
     arms.reset()
-    arms.settle(HubMotion(gravity=np.array([0.0, 0.0, -params.gravity_m_s2])), thrusts, torques, np.zeros((4, 4)))
+    arms.settle(
+        HubMotion(gravity=np.array([0.0, 0.0, -params.gravity_m_s2])), thrusts, torques, np.zeros((4, 4))
+    )
     got = arms.tip_displacements()
     for k in (0, 1):  # the two spin directions
         expected = fem_static_tip(params, thrusts[k], torques[k])
@@ -109,7 +114,9 @@ def test_settle_matches_the_static_fem_solve_under_hover_loads(params, arms):
 def hover_state(params, arms):
     thrusts, torques = hover_loads(params)
     arms.reset()
-    arms.settle(HubMotion(gravity=np.array([0.0, 0.0, -params.gravity_m_s2])), thrusts, torques, np.zeros((4, 4)))
+    arms.settle(
+        HubMotion(gravity=np.array([0.0, 0.0, -params.gravity_m_s2])), thrusts, torques, np.zeros((4, 4))
+    )
     return thrusts, torques
 
 
@@ -150,7 +157,9 @@ def test_reduced_frame_loads_and_moments_are_those_of_the_reconstructed_field(pa
     u = model.velocities(v)
     M = system.mass_full
     expected = model.V.T @ (M @ (x @ A.T).ravel())
-    np.testing.assert_allclose(ops.field_load(A, a), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    np.testing.assert_allclose(
+        ops.field_load(A, a), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max()
+    )
     Mx = (M @ x.ravel()).reshape(-1, 3)
     Mu = (M @ u.ravel()).reshape(-1, 3)
     np.testing.assert_allclose(ops.cross_moment(a, a), x.T @ Mx, rtol=1e-12, atol=1e-15)
@@ -167,10 +176,14 @@ def fem_system(params):
 def test_root_wrench_and_inertia_equal_the_full_model_on_the_reconstructed_field(params, rom_dir, fem_system):
     arms = RomArms(params, level="tiny", rom=rom_dir)
     quad = Quadrotor(params, arms)  # couples the hub (the implicit hub DOFs, as FemArms)
-    np.testing.assert_allclose(arms.full_state().positions * 0 + arms.mesh()[1], fem_system.rest_positions, atol=1e-12)
+    np.testing.assert_allclose(
+        arms.full_state().positions * 0 + arms.mesh()[1], fem_system.rest_positions, atol=1e-12
+    )
     thrusts, torques = hover_loads(params)
     motion = HubMotion(
-        np.array([0.4, -0.3, 1.1]), np.array([0.5, -0.8, 2.0]), np.array([3.0, 1.5, -4.0]),
+        np.array([0.4, -0.3, 1.1]),
+        np.array([0.5, -0.8, 2.0]),
+        np.array([3.0, 1.5, -4.0]),
         np.array([0.0, -1.0, -9.7]),
     )
     p = np.zeros((4, 4))
@@ -183,7 +196,14 @@ def test_root_wrench_and_inertia_equal_the_full_model_on_the_reconstructed_field
     old = arms.full_state()
     inert_fem = fem_system.inertia(old)
     inert = arms.inertia()
-    for name in ("mass", "first_moment", "second_moment", "linear_momentum", "angular_momentum", "velocity_moment"):
+    for name in (
+        "mass",
+        "first_moment",
+        "second_moment",
+        "linear_momentum",
+        "angular_momentum",
+        "velocity_moment",
+    ):
         e, g = np.asarray(getattr(inert_fem, name)), np.asarray(getattr(inert, name))
         np.testing.assert_allclose(g, e, rtol=1e-10, atol=1e-10 * max(np.abs(e).max(), 1e-12))
     result = arms.step(motion, 1.2 * thrusts, 0.8 * torques, 1.3 * p, dt)
@@ -286,9 +306,13 @@ def test_fly_cli_with_rom_arms(rom_dir, tmp_path):
 
     out = tmp_path / "run"
     argv = ["hover", "--out", str(out), "--arms", "rom", "--level", "tiny", "--rom", str(rom_dir)]
-    assert main([*argv, "--duration", "0.02", "--no-plots", "--pvd-rate", "100", "-q", "--arm-rate", "250"]) == 0
+    assert (
+        main([*argv, "--duration", "0.02", "--no-plots", "--pvd-rate", "100", "-q", "--arm-rate", "250"]) == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["arms"] == "RomArms" and summary["arm_every"] == 2 and summary["arm_rate_hz"] == 250
     assert (out / "vehicle.pvd").is_file()
-    assert main([*argv, "--duration", "0.02", "--no-plots", "-q", "--arm-rate", "300"]) == 2  # 300 does not divide 500
+    assert (
+        main([*argv, "--duration", "0.02", "--no-plots", "-q", "--arm-rate", "300"]) == 2
+    )  # 300 does not divide 500
     assert main(["hover", "--out", str(out), "--arm-rate", "100", "-q"]) == 2  # rigid arms: no arm rate

@@ -44,6 +44,7 @@ from softquad.physics.frame import nodal_mass
 from softquad.quad.fem_arms import tip_axis_pairs
 from softquad.quad.follower_couple import FollowerCoupleTerm
 from softquad.quad.params import VehicleParams
+from softquad.quad.rotation import cross
 from softquad.reduced.model_file import ReducedModelFile, load_reduced_model
 from softquad.reduced.online import ReducedModel
 from softquad.reduced.system_hash import system_model_hash
@@ -101,16 +102,16 @@ class RomArmOperators:
         n = system.n_nodes
         self.x0 = system.rest_positions + model.c.reshape(n, 3)  # (n, 3) positions at a = 0
         m = nodal_mass(system.mass_full)
-        Vl = [np.ascontiguousarray(V[l::3]) for l in range(3)]  # (n, r) each
-        mV = [np.asarray(m @ Vl[l]) for l in range(3)]
+        Vl = [np.ascontiguousarray(V[c::3]) for c in range(3)]  # (n, r) each
+        mV = [np.asarray(m @ Vl[c]) for c in range(3)]
         mx = np.asarray(m @ self.x0)  # (n, 3)
-        self.C = np.array([[Vl[l].T @ mV[mm] for mm in range(3)] for l in range(3)])  # (3, 3, r, r)
-        self.e = np.array([[Vl[l].T @ mx[:, mm] for mm in range(3)] for l in range(3)])  # (3, 3, r)
+        self.C = np.array([[Vl[i].T @ mV[j] for j in range(3)] for i in range(3)])  # (3, 3, r, r)
+        self.e = np.array([[Vl[i].T @ mx[:, j] for j in range(3)] for i in range(3)])  # (3, 3, r)
         self.G0 = self.x0.T @ mx  # (3, 3)
         mu = np.asarray(m.sum(axis=1)).ravel()
         self.mass = float(mu.sum())
         self.S0 = mu @ self.x0
-        self.B = np.array([Vl[l].T @ mu for l in range(3)]).T  # (r, 3) = V^T M (1 (x) I3)
+        self.B = np.array([Vl[i].T @ mu for i in range(3)]).T  # (r, 3) = V^T M (1 (x) I3)
         self.reduced_mass = self.C[0, 0] + self.C[1, 1] + self.C[2, 2]
         self.reduced_mass = 0.5 * (self.reduced_mass + self.reduced_mass.T)
         # Moments of a field V d about the origin, linear in a: row k of sum_i x_i x (M V d)_i
@@ -182,8 +183,10 @@ class RomArmOperators:
         Ip = np.einsum("kmi,kmi->k", d, d)[:, None, None] * np.eye(3) - np.einsum("kmi,kmj->kij", d, d)
         w = np.asarray(torques, float)[:, None] * np.linalg.solve(Ip, n[:, :, None])[:, :, 0]
         F = np.zeros_like(xt)
-        F[:, self.load_local] = (np.asarray(thrusts, float) / len(self.load_local))[:, None, None] * n[:, None, :]
-        F[:, self.load_local] += np.cross(w[:, None, :], d)
+        F[:, self.load_local] = (np.asarray(thrusts, float) / len(self.load_local))[:, None, None] * n[
+            :, None, :
+        ]
+        F[:, self.load_local] += cross(w[:, None, :], d)
         return F.reshape(n_arms, -1) @ self.Vt
 
     # ------------------------------------------------------------------ linear fields

@@ -72,7 +72,7 @@ class RomArms:
         level: str = "coarse",
         rom: str | Path | ReducedModelFile | None = None,
         arm_every: int = 1,
-        rtol: float = 1e-8,
+        rtol: float = 1e-6,
         contraction: float = 0.5,
         max_iterations: int = 40,
     ):
@@ -94,10 +94,16 @@ class RomArms:
         self._length_scale = float(np.sqrt(self.ops.mass) * self.system.length_scale)
         self.n_arms, self.level, self.r = 4, level, self.ops.r
         self.arm_every = int(arm_every)
-        self.rtol, self.contraction, self.max_iterations = float(rtol), float(contraction), int(max_iterations)
+        self.rtol, self.contraction, self.max_iterations = (
+            float(rtol),
+            float(contraction),
+            int(max_iterations),
+        )
         pl = quad_placements(4, layout.frame_radius_m)
         self.rotations = np.array([p.rotation() for p in pl])
-        self.offsets = np.array([np.zeros(3) if p.offset_m is None else np.asarray(p.offset_m, float) for p in pl])
+        self.offsets = np.array(
+            [np.zeros(3) if p.offset_m is None else np.asarray(p.offset_m, float) for p in pl]
+        )
         self.hub: MassProperties | None = None
         self.iterations = 0  # Newton iterations and tangent refreshes so far (diagnostics)
         self.refreshes = 0
@@ -205,7 +211,9 @@ class RomArms:
         eb = ea if b is a else (b @ ops.flat_e.T).reshape(4, 3, 3)
         Ca = (a @ ops.stacked_C).reshape(4, 9, self.r)  # a^T C_lm for every (l, m)
         G_loc = ops.G0 + eb.transpose(0, 2, 1) + ea + np.einsum("knr,kr->kn", Ca, b).reshape(4, 3, 3)
-        N_loc = (v @ ops.flat_e.T).reshape(4, 3, 3).transpose(0, 2, 1) + np.einsum("knr,kr->kn", Ca, v).reshape(4, 3, 3)
+        N_loc = (v @ ops.flat_e.T).reshape(4, 3, 3).transpose(0, 2, 1) + np.einsum(
+            "knr,kr->kn", Ca, v
+        ).reshape(4, 3, 3)
         q = np.einsum("kij,kj->ki", R, v @ ops.B)  # (4, 3)
         RGR = np.einsum("kij,kjl,kml->im", R, G_loc, R)
         RNR = np.einsum("kij,kjl,kml->im", R, N_loc, R)
@@ -331,7 +339,7 @@ class RomArms:
             raise ConvergenceError("ROM arms: an element of the start shape is inverted")
         res, energy, ext = out
         scale = sum(np.linalg.norm(c) for c in cs) + float(np.linalg.norm(thrusts)) + np.linalg.norm(res)
-        tol = max(self.rtol * scale, 1e-14)
+        tol = max(self.rtol * float(scale), 1e-14)
         lu = sla.lu_factor(matrix())
         fresh = False
         rn = float(np.linalg.norm(res))
@@ -342,7 +350,9 @@ class RomArms:
             d = -sla.lu_solve(lu, res).reshape(4, r)
             if float(np.abs(d).max()) <= 1e-12 * self._length_scale:  # at round-off
                 return a + d
-            trial, out = self._line_search(a, d, res, energy, ext, rn, (cs, Fs, thrusts, torques, pressures, inert, rhs_const))
+            trial, out = self._line_search(
+                a, d, res, energy, ext, rn, (cs, Fs, thrusts, torques, pressures, inert, rhs_const)
+            )
             if out is None:
                 if fresh:
                     break
@@ -405,7 +415,9 @@ class RomArms:
         return ArmStepResult(W[:3].copy(), W[3:].copy(), self.tip_displacements())
 
     # ------------------------------------------------------------------ ArmSet
-    def settle(self, motion: HubMotion, rotor_thrusts_n, rotor_torques_nm, cavity_pressures_pa) -> ArmStepResult:
+    def settle(
+        self, motion: HubMotion, rotor_thrusts_n, rotor_torques_nm, cavity_pressures_pa
+    ) -> ArmStepResult:
         p = np.asarray(cavity_pressures_pa, float).reshape(4, 4)
         target = _loads(motion, rotor_thrusts_n, rotor_torques_nm, p)
         start = self._last_loads if self._last_loads is not None else np.zeros_like(target)
@@ -417,7 +429,8 @@ class RomArms:
             trial = min(level + inc, 1.0)
             keep = self.a.copy()
             try:
-                self.a = self._solve(*_unpack(start + trial * (target - start)), None)
+                motion_t, thrusts_t, torques_t, p_t = _unpack(start + trial * (target - start))
+                self.a = self._solve(motion_t, thrusts_t, torques_t, p_t, None)
                 level, inc = trial, 2.0 * inc
             except ConvergenceError:
                 self.a, self._slow = keep, None

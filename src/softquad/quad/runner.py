@@ -233,7 +233,9 @@ def _arm_every(control_rate_hz: float, arm_rate_hz: float | None) -> int:
     if arm_rate_hz is None:
         return 1
     if not (np.isfinite(arm_rate_hz) and 0 < arm_rate_hz <= control_rate_hz):
-        raise SceneError(f"arm rate must be in (0, {control_rate_hz:g}] Hz (the control rate), got {arm_rate_hz}")
+        raise SceneError(
+            f"arm rate must be in (0, {control_rate_hz:g}] Hz (the control rate), got {arm_rate_hz}"
+        )
     n = int(round(control_rate_hz / arm_rate_hz))
     if abs(n * arm_rate_hz - control_rate_hz) > 1e-9 * control_rate_hz:
         raise SceneError(

@@ -309,7 +309,10 @@ def _tip_system(plant):
         local = np.asarray(probe.frame_nodes, dtype=np.int64)
         pairs = tip_axis_pairs(model.body(probe.body).mesh.points, local) + off[probe.body]
         nodes = local + off[probe.body]
-        terms = [FollowerForceTerm("tip_thrust", 0, nodes, pairs), FollowerCoupleTerm("tip_drag", 1, nodes, pairs)]
+        terms = [
+            FollowerForceTerm("tip_thrust", 0, nodes, pairs),
+            FollowerCoupleTerm("tip_drag", 1, nodes, pairs),
+        ]
         _WORKER["tip_system"] = System(model, extra_terms=terms)
     return _WORKER["tip_system"]
 
