@@ -38,6 +38,68 @@ def attitude_difference_deg(a: dict, b: dict) -> np.ndarray:
     return np.degrees(2.0 * np.arccos(dot))
 
 
+def static_check(level: str, rom: str | None) -> dict:
+    import dataclasses
+
+    from softquad.arm.scene import build_arm_scene
+    from softquad.integrators import Static
+    from softquad.model.state import Control
+    from softquad.physics.follower import FollowerForceTerm
+    from softquad.quad.arms import HubMotion
+    from softquad.quad.fem_arms import tip_axis_pairs
+    from softquad.quad.follower_couple import FollowerCoupleTerm
+    from softquad.quad.params import load_vehicle
+    from softquad.quad.rom_arms import RomArms
+    from softquad.reduced.arm_rom import flight_rom
+    from softquad.system import System
+
+    params = load_vehicle("pmsq")
+    rom = rom or str(flight_rom(level))
+    geometry = dataclasses.replace(params.arms.geometry, tip_mass_kg=params.rotor.mass_kg)
+    g = np.array([0.0, 0.0, -params.gravity_m_s2])
+    model = build_arm_scene(geometry, level, params.arms.materials, n_arms=1, gravity=g).model
+    probe = model.probes[0]
+    sizes = [b.mesh.n_nodes for b in model.bodies]
+    off = dict(zip([b.name for b in model.bodies], np.cumsum([0, *sizes[:-1]]), strict=True))
+    local = np.asarray(probe.frame_nodes)
+    pairs = tip_axis_pairs(model.body(probe.body).mesh.points, local) + off[probe.body]
+    nodes = local + off[probe.body]
+    system = System(
+        model, extra_terms=[FollowerForceTerm("t", 0, nodes, pairs), FollowerCoupleTerm("q", 1, nodes, pairs)]
+    )
+    T = params.paper_total_mass_kg * params.gravity_m_s2 / 4
+    Q = params.rotor.torque_to_thrust_m * T  # arm 1 spins +1
+    state = system.rest_state()
+    t0 = time.perf_counter()
+    for s in np.linspace(0.25, 1.0, 4):
+        state, report = Static().step(system, state, Control(np.zeros(4), s * np.array([T, Q])), 0.0)
+        report.raise_for_status()
+    fem_s = time.perf_counter() - t0
+    X = system.rest_positions
+    fem = (state.positions[nodes] - X[nodes]).mean(axis=0)
+    arms = RomArms(params, level=level, rom=rom)
+    t0 = time.perf_counter()
+    arms.settle(HubMotion(gravity=g), np.full(4, T), params.arms.spin_directions * Q, np.zeros((4, 4)))
+    rom_s = time.perf_counter() - t0
+    x = arms.model.positions(arms.a[0])
+    got = (x[nodes] - X[nodes]).mean(axis=0)
+    proj = arms.model.positions(arms.model.project(state.positions))
+    best = (proj[nodes] - X[nodes]).mean(axis=0)
+    out = {
+        "level": level,
+        "rom": rom,
+        "modes": arms.r,
+        "fem_tip_mm": (1e3 * fem).tolist(),
+        "rom_tip_mm": (1e3 * got).tolist(),
+        "rom_error_pct": float(100 * np.linalg.norm(got - fem) / np.linalg.norm(fem)),
+        "projection_error_pct": float(100 * np.linalg.norm(best - fem) / np.linalg.norm(fem)),
+        "fem_static_s": fem_s,
+        "rom_settle_s": rom_s,
+    }
+    print(json.dumps(out, indent=1))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="hover-morphing")
@@ -46,7 +108,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=2.0, help="simulated s per run")
     ap.add_argument("--rates", type=float, nargs="+", default=[500.0, 250.0, 100.0, 50.0])
     ap.add_argument("--out", type=Path, default=Path("runs/bench_flight_rom"))
+    ap.add_argument("--static", action="store_true", help="the hover static check against the FEM instead")
     args = ap.parse_args(argv)
+    if args.static:
+        static_check(args.level, args.rom)
+        return 0
     from softquad.quad.runner import run_scenario
 
     rows = []

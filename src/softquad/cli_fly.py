@@ -37,9 +37,9 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--level",
-        default=None,
-        help="arm mesh level (fem / quasi-static: tiny, coarse does not pass the hover trim yet, "
-        "docs/flight.md; rom: coarse, the mesh of the default ROM)",
+        default="tiny",
+        help="arm mesh level for fem / quasi-static / rom (tiny; coarse does not pass the hover "
+        "trim yet, docs/flight.md)",
     )
     p.add_argument(
         "--arm-rate",
@@ -97,8 +97,6 @@ def run_fly(args) -> int:
             "quasi-static or --arms fem to fly the morphing arms",
             file=sys.stderr,
         )
-    if args.level is None:
-        args.level = "coarse" if args.arms == "rom" else "tiny"
     if args.arms != "rom" and (args.arm_rate is not None or args.rom is not None):
         from softquad.errors import SceneError
 
