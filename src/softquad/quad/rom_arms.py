@@ -25,7 +25,8 @@ inertia. The Newton matrix, H + M_r/h^2 - df/da - U K^-1 U^T/h^2, is not symmetr
 loads, Euler, Coriolis): it is solved by a dense LU (4r unknowns). The elastic and pressure
 tangent H (the costly part, ~7 ms per arm) and the rotor-load Jacobian are kept between steps
 (chord Newton) and refreshed when |R| contracts by less than `contraction` per iteration;
-the cheap parts (mass, frame terms, coupling) are rebuilt every step.
+the cheap parts (mass, frame terms, coupling) are rebuilt every step (the solver:
+softquad.quad.rom_arm_newton).
 
 The root wrench is the FEM one (softquad.quad.arm_system.ArmSystem.root_wrench) evaluated
 from reduced quantities: minus the sums over all nodes of inertia and external loads (their
@@ -44,7 +45,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg as sla
 
 from softquad.arm.scene import quad_placements
 from softquad.errors import ConvergenceError, SceneError
@@ -53,6 +53,7 @@ from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
 from softquad.quad.coupling import locked_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.params import VehicleParams
+from softquad.quad.rom_arm_newton import RomArmsNewton
 from softquad.quad.rom_arm_ops import LEVI_CIVITA, RomArmOperators, flight_reduced_model
 from softquad.quad.rotation import cross, hat
 from softquad.reduced.model_file import ReducedModelFile
@@ -60,7 +61,7 @@ from softquad.reduced.model_file import ReducedModelFile
 __all__ = ["RomArms"]
 
 
-class RomArms:
+class RomArms(RomArmsNewton):
     """Four reduced-order arms in the hub frame (module docstring). rom: a ROM folder or file
     of the single arm at `level` (default: softquad.reduced.arm_rom.default_rom(level))."""
 
@@ -235,165 +236,6 @@ class RomArms:
         R, o = self.rotations[k], self.offsets[k]
         F = R @ P[:3]
         return np.vstack([F, hat(o) @ F + R @ P[3:]])
-
-    # ------------------------------------------------------------------ loads
-    def _arm_loads(self, motion: HubMotion, h: float | None):
-        """Per arm: the constant c_k and the matrix F_k of the frame loads c + F a (arm frame,
-        Coriolis from a0 = self.a with 1/h; none in statics)."""
-        w, al = np.asarray(motion.angular_velocity, float), np.asarray(motion.angular_acceleration, float)
-        b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
-        ops = self.ops
-        cs, Fs = [], []
-        for k in range(4):
-            R, o = self.rotations[k], self.offsets[k]
-            wk, ak = R.T @ w, R.T @ al
-            bu = R.T @ (b - cross(al, o) - cross(w, cross(w, o)))
-            Wk = hat(wk)
-            A = -hat(ak) - Wk @ Wk
-            c = ops.B @ bu + A.ravel() @ ops.flat_e
-            F = ops.field_matrix(A)
-            if h is not None and np.any(w):
-                Cw = ops.field_matrix(Wk)
-                F = F - (2.0 / h) * Cw
-                c = c + (2.0 / h) * Cw @ self.a[k]
-            cs.append(c)
-            Fs.append(F)
-        return cs, Fs
-
-    def _residual(self, a, cs, Fs, thrusts, torques, pressures, inert, rhs_const):
-        """(stacked residual (4r,), internal + inertia energy, stacked external load (4r,)), or
-        None where an element inverts."""
-        r = self.r
-        res = np.empty(4 * r)
-        ext = np.empty(4 * r)
-        energy = 0.0
-        tips = self.ops.tip_loads(a, thrusts, torques)
-        for k in range(4):
-            E, g, _ = self.model.potential(a[k], 1, pressures[k])
-            if not np.isfinite(E):
-                return None
-            ext[k * r : (k + 1) * r] = cs[k] + Fs[k] @ a[k] + tips[k]
-            res[k * r : (k + 1) * r] = g
-            energy += E
-        if inert is not None:
-            d = a.ravel() - rhs_const
-            Id = inert @ d
-            res += Id
-            energy += 0.5 * float(d @ Id)
-        return res - ext, energy, ext
-
-    def _refresh(self, a, thrusts, torques, pressures, shift) -> None:
-        """The kept slow part of the Newton matrix at a: tangent minus the rotor-load Jacobian.
-        A pressure stiffness that makes the tangent (plus the step's mass shift) indefinite is
-        replaced by its PSD part, as RomArmPlant does (the solution does not change)."""
-        slow = np.empty((4, self.r, self.r))
-        for k in range(4):
-            H_el, H_p = self.model.tangent_parts(a[k], pressures[k])
-            H = H_el
-            if H_p is not None:
-                try:
-                    np.linalg.cholesky(H_el + H_p + shift)
-                    H = H_el + H_p
-                except np.linalg.LinAlgError:
-                    lam, Q = np.linalg.eigh(H_p)
-                    H = H_el + (Q * np.maximum(lam, 0.0)) @ Q.T
-            _, J = self.ops.tip_load(a[k], thrusts[k], torques[k], jacobian=True)
-            slow[k] = H - J
-        self._slow = slow
-        self.refreshes += 1
-
-    # ------------------------------------------------------------------ the solve
-    def _solve(self, motion, thrusts, torques, pressures, h: float | None):
-        """Static (h None) or one implicit Euler step of size h, all four arms; returns a1."""
-        r = self.r
-        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
-        pressures = np.asarray(pressures, float).reshape(4, 4)
-        cs, Fs = self._arm_loads(motion, h)
-        inert = rhs_const = None
-        U = K = None
-        shift = 0.0
-        if h is not None:
-            Mr = self.ops.reduced_mass / h**2
-            shift = Mr
-            inert = np.kron(np.eye(4), Mr)
-            if self.hub is not None:
-                U = np.vstack([self._rigid_rows_hub(k, self.a[k]).T for k in range(4)])  # (4r, 6)
-                K = locked_inertia(self.hub, self.inertia())
-                inert = inert - U @ np.linalg.solve(K, U.T) / h**2
-            rhs_const = (self.a + h * self.v).ravel()
-            a = self.a + h * self.v
-        else:
-            a = self.a.copy()
-        if self._slow is None:
-            self._refresh(a, thrusts, torques, pressures, shift)
-
-        def matrix():
-            assert self._slow is not None
-            J = np.zeros((4 * r, 4 * r))
-            for k in range(4):
-                J[k * r : (k + 1) * r, k * r : (k + 1) * r] = self._slow[k] - Fs[k]
-            return J if inert is None else J + inert
-
-        out = self._residual(a, cs, Fs, thrusts, torques, pressures, inert, rhs_const)
-        if out is None:
-            raise ConvergenceError("ROM arms: an element of the start shape is inverted")
-        res, energy, ext = out
-        scale = sum(np.linalg.norm(c) for c in cs) + float(np.linalg.norm(thrusts)) + np.linalg.norm(res)
-        tol = max(self.rtol * float(scale), 1e-14)
-        lu = sla.lu_factor(matrix())
-        fresh = False
-        rn = float(np.linalg.norm(res))
-        for _ in range(self.max_iterations):
-            if rn <= tol:
-                return a
-            self.iterations += 1
-            d = -sla.lu_solve(lu, res).reshape(4, r)
-            if float(np.abs(d).max()) <= 1e-12 * self._length_scale:  # at round-off
-                return a + d
-            trial, out = self._line_search(
-                a, d, res, energy, ext, rn, (cs, Fs, thrusts, torques, pressures, inert, rhs_const)
-            )
-            if out is None:
-                if fresh:
-                    break
-                self._refresh(a, thrusts, torques, pressures, shift)
-                lu, fresh = sla.lu_factor(matrix()), True
-                continue
-            a, (res, energy, ext) = trial, out
-            rn_new = float(np.linalg.norm(res))
-            if rn_new > self.contraction * rn and rn_new > tol:  # slow contraction: refresh
-                self._refresh(a, thrusts, torques, pressures, shift)
-                lu, fresh = sla.lu_factor(matrix()), True
-            else:
-                fresh = False
-            rn = rn_new
-        if rn <= tol:
-            return a
-        raise ConvergenceError(
-            f"ROM arms: Newton did not converge at t = {self.time:.6g} s (|R| = {rn:.3e}, tolerance "
-            f"{tol:.3e}); try a smaller step (--arm-rate) or the FEM arms"
-        )
-
-    def _line_search(self, a, d, res, energy, ext, rn, args):
-        """Backtracking along d on the frozen-load energy (the loads held at a, as the full
-        solver treats follower loads, softquad.solvers.newton): Pi(a') + inertia - f(a) . a'.
-        Near the minimum, where the predicted decrease is below the energy's round-off, and
-        where d is no descent direction of it, a smaller |R| is the test instead."""
-        slope = float(res @ d.ravel())
-        base = energy - float(ext @ a.ravel())
-        step = 1.0
-        for _ in range(20):
-            trial = a + step * d
-            out = self._residual(trial, *args)
-            if out is not None:
-                e_t = out[1] - float(ext @ trial.ravel())
-                smaller = float(np.linalg.norm(out[0])) < rn
-                if slope < 0 and e_t <= base + 1e-4 * step * slope:
-                    return trial, out
-                if (slope >= 0 or -slope <= 1e-13 * abs(base)) and smaller:
-                    return trial, out
-            step *= 0.5
-        return a, None
 
     # ------------------------------------------------------------------ root wrench
     def _external_wrench(self, motion: HubMotion, thrusts, torques, inert: ArmInertia) -> np.ndarray:
