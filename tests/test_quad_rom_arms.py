@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from softquad.arm.scene import build_arm_scene
+from softquad.errors import SceneError
 from softquad.integrators import Static
 from softquad.model.state import Control
 from softquad.physics.follower import FollowerForceTerm
@@ -316,3 +317,25 @@ def test_fly_cli_with_rom_arms(rom_dir, tmp_path):
         main([*argv, "--duration", "0.02", "--no-plots", "-q", "--arm-rate", "300"]) == 2
     )  # 300 does not divide 500
     assert main(["hover", "--out", str(out), "--arm-rate", "100", "-q"]) == 2  # rigid arms: no arm rate
+
+
+def test_tip_load_training_is_off_by_default_and_keeps_the_default_settings():
+    from softquad.reduced.arm_rom import DEFAULT_TRAINING, FLIGHT_TRAINING
+    from softquad.reduced.training import training_runs
+
+    d = DEFAULT_TRAINING.to_json()
+    assert not any(k.startswith("tip_") for k in d)  # the default ROM's cache key is unchanged
+    other = dataclasses.replace(DEFAULT_TRAINING, tip_thrust_max_n=9.0, tip_pressure_patterns=((1,),))
+    assert other.to_json() == d  # tip settings count only when tip runs are on
+    base = training_runs(DEFAULT_TRAINING)
+    runs = training_runs(FLIGHT_TRAINING)
+    assert runs[: len(base)] == base  # the default runs keep their indices (and random streams)
+    tips = runs[len(base) :]
+    assert [(r.kind, r.pattern, r.sign) for r in tips] == [
+        ("tip", (), 1),
+        ("tip", (), -1),
+        ("tip", (2, 4), 1),
+        ("tip", (1, 3), 1),
+    ]
+    with pytest.raises(SceneError, match="tip_levels"):
+        TrainingConfig(tip_levels=-1)
