@@ -127,6 +127,11 @@ def test_projected_rotor_load_jacobian_matches_finite_differences(params, arms):
     ops = arms.ops
     f, J = ops.tip_load(a, thrusts[1], torques[1], jacobian=True)
     assert J is not None
+    pts, axes = ops.rotor_points_axes(arms.a)
+    for k in range(4):
+        p1, n1 = ops.rotor_point_axis(arms.a[k])
+        np.testing.assert_allclose(pts[k], p1, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(axes[k], n1, rtol=0, atol=1e-15)
     batched = ops.tip_loads(arms.a, thrusts, torques)  # all arms at once: the same loads
     singles = np.array([ops.tip_load(arms.a[k], thrusts[k], torques[k])[0] for k in range(4)])
     np.testing.assert_allclose(batched, singles, rtol=1e-12, atol=1e-12 * np.abs(singles).max())

@@ -158,6 +158,13 @@ class RomArmOperators:
         n, _ = self.thrust_term.axis(xt)
         return xt[self.load_local].mean(axis=0), n
 
+    def rotor_points_axes(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """rotor_point_axis of every arm at once (rows of a): (n_arms, 3) points and axes."""
+        xt = self.xt0 + (a @ self.Vt.T).reshape(len(a), -1, 3)
+        pairs = self.pairs_local
+        S = (xt[:, pairs[:, 1]] - xt[:, pairs[:, 0]]).sum(axis=1)
+        return xt[:, self.load_local].mean(axis=1), S / np.linalg.norm(S, axis=1, keepdims=True)
+
     def tip_load(self, a: np.ndarray, thrust: float, torque: float, jacobian: bool = False):
         """Reduced rotor load (r,) on the face and, with jacobian, d/da (r, r) (not symmetric)."""
         xt = self.face_positions(a)

@@ -151,9 +151,9 @@ class RomArms(RomArmsNewton):
         """(points, axes) of the rotors, hub frame; cached for the current a (the vehicle asks
         for them several times per step)."""
         if self._poses is None or self._poses[0] is not self.a:
-            pa = [self.ops.rotor_point_axis(self.a[k]) for k in range(4)]
-            pts = np.array([self._to_hub(k, pa[k][0]) for k in range(4)])
-            axes = np.array([self.rotations[k] @ pa[k][1] for k in range(4)])
+            p, n = self.ops.rotor_points_axes(self.a)
+            pts = self.offsets + np.einsum("kij,kj->ki", self.rotations, p)
+            axes = np.einsum("kij,kj->ki", self.rotations, n)
             self._poses = (self.a, pts, axes)
         return self._poses[1], self._poses[2]
 
@@ -243,8 +243,13 @@ class RomArms(RomArmsNewton):
         uniform field, Euler, centrifugal and Coriolis (from the moments) and the rotor loads."""
         b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
         al = np.asarray(motion.angular_acceleration, float)
-        J = inert.inertia_about_origin
-        W = inert.velocity_loads(np.asarray(motion.angular_velocity, float))
+        G, N = inert.second_moment, inert.velocity_moment
+        J = np.trace(G) * np.eye(3) - G
+        w = np.asarray(motion.angular_velocity, float)
+        Wx = hat(w)
+        W = np.empty(6)  # ArmInertia.velocity_loads (centrifugal, Coriolis), then the rest
+        W[:3] = -Wx @ (Wx @ inert.first_moment) - 2.0 * Wx @ inert.linear_momentum
+        W[3:] = -Wx @ (J @ w) - 2.0 * (w * np.trace(N) - N.T @ w)
         W[:3] += inert.mass * b - cross(al, inert.first_moment)
         W[3:] += cross(inert.first_moment, b) - J @ al
         pts, axes = self.rotor_positions(), self.rotor_axes()
