@@ -83,7 +83,10 @@ def static_check(level: str, rom: str | None) -> dict:
     rom_s = time.perf_counter() - t0
     x = arms.model.positions(arms.a[0])
     got = (x[nodes] - X[nodes]).mean(axis=0)
-    proj = arms.model.positions(arms.model.project(state.positions))
+    ops = arms.ops  # the M-orthogonal projection with the flight arm's own mass
+    du = (state.positions - ops.x0).ravel()
+    a_best = np.linalg.solve(ops.reduced_mass, arms.model.V.T @ (arms.system.mass_full @ du))
+    proj = arms.model.positions(a_best)
     best = (proj[nodes] - X[nodes]).mean(axis=0)
     out = {
         "level": level,
