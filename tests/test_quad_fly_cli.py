@@ -78,7 +78,8 @@ def test_pvd_holds_the_whole_vehicle_in_the_world(run):
 def test_bad_input_exits_with_2(tmp_path, capsys):
     assert main(["no-such-scenario", "--out", str(tmp_path)]) == 2
     assert "scenario" in capsys.readouterr().err
-    assert main(["hover", "--out", str(tmp_path), "--arms", "rom"]) == 2
+    # 500 Hz control: an arm rate must divide it (the reduced arms step every N control steps)
+    assert main(["hover", "--out", str(tmp_path), "--arms", "rom", "--arm-rate", "300"]) == 2
 
 
 def test_example_scenarios_load():

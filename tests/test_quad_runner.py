@@ -107,7 +107,7 @@ def test_fixed_mixer_and_no_plots(tmp_path):
     ("kwargs", "match"),
     [
         ({"mixer": "adaptive"}, "morphing"),
-        ({"arms": "rom"}, "reduced"),
+        ({"arms": "rom", "arm_rate_hz": 300.0}, "divide"),
         ({"arms": "springs"}, "rigid"),
         ({"duration": -1.0}, "duration"),
     ],
