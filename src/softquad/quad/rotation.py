@@ -28,7 +28,10 @@ __all__ = [
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for (3,) or (n, 3) arrays (broadcasting); np.cross costs ~20x more for 3-vectors."""
     if a.ndim == 1 and b.ndim == 1:
-        return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+        # Python floats: indexing a NumPy 3-vector costs ~1 us per element, tolist() 4x less.
+        a0, a1, a2 = a.tolist()
+        b0, b1, b2 = b.tolist()
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     return np.stack(
         [
             a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
@@ -41,7 +44,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def hat(v: np.ndarray) -> np.ndarray:
     """Skew matrix with hat(v) @ w == cross(v, w)."""
-    x, y, z = v
+    x, y, z = np.asarray(v, dtype=float).tolist()
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
@@ -52,8 +55,8 @@ def vee(S: np.ndarray) -> np.ndarray:
 
 def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product p (x) q of [w, x, y, z] quaternions."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
+    pw, px, py, pz = np.asarray(p, dtype=float).tolist()
+    qw, qx, qy, qz = np.asarray(q, dtype=float).tolist()
     return np.array(
         [
             pw * qw - px * qx - py * qy - pz * qz,
@@ -70,7 +73,7 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion [w, x, y, z] (body -> world)."""
-    w, x, y, z = q
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
