@@ -27,6 +27,8 @@ from softquad.integrators import ExitStatus, StepReport
 from softquad.model.observation import Observation
 from softquad.model.state import State
 from softquad.plants.base import as_control
+from softquad.reduced import fast_step
+from softquad.reduced.dense import _cholesky
 from softquad.reduced.model_file import ReducedModelFile, load_reduced_model
 from softquad.reduced.newton import (
     ReducedNewtonOptions,
@@ -103,6 +105,10 @@ class RomArmPlant:
         self._caches = [TangentCache() for _ in range(self.n_arms)]
         self._full_system: System | None = self.arm_system if scene.n_arms == 1 else None
         self.last_report: StepReport | None = None
+        #: Implicit Euler steps by the compiled Newton loop (softquad.reduced.fast_step), the same
+        #: algorithm as softquad.reduced.newton.implicit_euler_step with this plant's potential
+        #: (False: that Python reference).
+        self.compiled_newton = True
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -206,6 +212,22 @@ class RomArmPlant:
         K = model.elastic_tangent(a0) if beta else None
         C = rayleigh_damping(model.reduced_mass, K, alpha, beta)
         scale += float(np.linalg.norm(model.reduced_mass @ self.v[k])) / dt
+        if self.compiled_newton:
+            if not (np.isfinite(dt) and dt > 0):
+                raise SceneError(f"time step dt must be a positive number of seconds, got {dt!r}")
+            return fast_step.run_step(
+                model,
+                a0,
+                self.v[k],
+                dt,
+                pressures,
+                f,
+                C,
+                scale,
+                self.newton,
+                self._caches[k],
+                self._length_scale,
+            )
         return implicit_euler_step(
             potential,
             a0,
@@ -236,9 +258,7 @@ class RomArmPlant:
             if H_p is None:
                 return E, g, H_el
             H = H_el + H_p
-            try:
-                np.linalg.cholesky(H + shift)
-            except np.linalg.LinAlgError:
+            if not _cholesky(np.ascontiguousarray(H + shift))[1]:
                 # Keep the stiffening part of the pressure stiffness (its PSD projection): with
                 # the whole of it dropped, directions it stiffens are overshot and the chord
                 # iteration needs a fresh tangent about every other step.

@@ -4,8 +4,8 @@ elements and wall triangles, on the sampled nodes only.
 The online gradient is  g(a) = V_loc^T f_loc,  f_loc = sum_e xi_e f_e(x_loc)  scattered onto the
 q sampled nodes, x_loc = X_loc + V_loc a (softquad.reduced.online). These kernels compute
 sum_e xi_e W_e and f_loc for one block in one call, with no Python loop over elements and no
-temporary per-element arrays; the reduced tangent (rarely needed: chord iterations) goes through
-the terms' own vectorised element code instead.
+temporary per-element arrays; the reduced tangent (rarely needed: chord iterations) is
+softquad.reduced.tangent_kernels.
 
 Laws (the same formulas as the full model, tested against it):
   Stable Neo-Hookean (softquad.fem.snh_kernel): psi = 1/2 [mu (I_C - 3) + (lam + mu)(J - alpha)^2],
@@ -323,127 +323,6 @@ def fused_potential(
         E += wall_forces(x, tri, N, dxi, deta, qw, tri_scale, tri_rest, f, 1)
     g = np.dot(f.reshape(q3), rows) if order >= 1 else np.zeros(r)
     return E, g, True
-
-
-@numba.njit(cache=True)
-def fused_tangent(
-    a,
-    base,
-    rows,
-    snh_nodes,
-    snh_G,
-    snh_W,
-    snh_mu,
-    snh_lam,
-    cor_nodes,
-    cor_G,
-    cor_W,
-    cor_mu,
-    cor_lam,
-):  # pragma: no cover - compiled
-    """Reduced elastic tangent H = sum_e B_e^T K_e B_e of the sampled elements (weights in W):
-    Stable Neo-Hookean exact (softquad.fem.snh_kernel's formula); corotational with the rotation
-    held fixed, R K0 R^T with K0 the small-strain stiffness (SOFA's corotational stiffness: PSD,
-    exact at rest; the force stays exact, so only the Newton path changes)."""
-    q3, r = rows.shape
-    q = q3 // 3
-    x = np.empty((q, 3))
-    for n in range(q):
-        for i in range(3):
-            s = base[n, i]
-            row = 3 * n + i
-            for j in range(r):
-                s += rows[row, j] * a[j]
-            x[n, i] = s
-    H = np.zeros((r, r))
-    F = np.empty((3, 3))
-    C = np.empty((3, 3))
-    R = np.empty((3, 3))
-    for block in range(2):
-        nodes = snh_nodes if block == 0 else cor_nodes
-        G = snh_G if block == 0 else cor_G
-        W = snh_W if block == 0 else cor_W
-        m, Q = W.shape
-        nn = nodes.shape[1]
-        nd = 3 * nn
-        K = np.empty((nd, nd))
-        B = np.empty((nd, r))
-        KB = np.empty((nd, r))
-        h = np.empty((nn, 3))
-        for e in range(m):
-            K[:, :] = 0.0
-            for qq in range(Q):
-                w = W[e, qq]
-                _deformation_gradient(x, nodes, G, e, qq, F)
-                if block == 0:
-                    mu = snh_mu[e]
-                    kk = snh_lam[e] + mu
-                    alpha = 1.0 + mu / kk
-                    J = _cofactor(F, C)
-                    c = kk * (J - alpha)
-                    for aa in range(nn):
-                        for i in range(3):
-                            s = 0.0
-                            for j in range(3):
-                                s += C[i, j] * G[e, qq, aa, j]
-                            h[aa, i] = s
-                    for aa in range(nn):
-                        ga0, ga1, ga2 = G[e, qq, aa, 0], G[e, qq, aa, 1], G[e, qq, aa, 2]
-                        for b in range(nn):
-                            gb0, gb1, gb2 = G[e, qq, b, 0], G[e, qq, b, 1], G[e, qq, b, 2]
-                            dot = ga0 * gb0 + ga1 * gb1 + ga2 * gb2
-                            c0 = ga1 * gb2 - ga2 * gb1
-                            c1 = ga2 * gb0 - ga0 * gb2
-                            c2 = ga0 * gb1 - ga1 * gb0
-                            v0 = F[0, 0] * c0 + F[0, 1] * c1 + F[0, 2] * c2
-                            v1 = F[1, 0] * c0 + F[1, 1] * c1 + F[1, 2] * c2
-                            v2 = F[2, 0] * c0 + F[2, 1] * c1 + F[2, 2] * c2
-                            r0, s0 = 3 * aa, 3 * b
-                            for i in range(3):
-                                for k2 in range(3):
-                                    K[r0 + i, s0 + k2] += w * kk * h[aa, i] * h[b, k2]
-                                K[r0 + i, s0 + i] += w * mu * dot
-                            cv = w * c
-                            K[r0 + 0, s0 + 1] += cv * v2
-                            K[r0 + 1, s0 + 0] -= cv * v2
-                            K[r0 + 1, s0 + 2] += cv * v0
-                            K[r0 + 2, s0 + 1] -= cv * v0
-                            K[r0 + 2, s0 + 0] += cv * v1
-                            K[r0 + 0, s0 + 2] -= cv * v1
-                else:
-                    mu = cor_mu[e]
-                    lam = cor_lam[e]
-                    if not polar_rotation(F, R):
-                        R[:, :] = 0.0
-                        for i in range(3):
-                            R[i, i] = 1.0
-                    # SOFA's corotational stiffness R K0 R^T, K0 the small-strain tangent:
-                    # K_ab = w [mu (G_a . G_b) I + mu h_b (x) h_a + lam h_a (x) h_b], h = R G
-                    for aa in range(nn):
-                        for i in range(3):
-                            s = 0.0
-                            for j in range(3):
-                                s += R[i, j] * G[e, qq, aa, j]
-                            h[aa, i] = s
-                    for aa in range(nn):
-                        for b in range(nn):
-                            dot = 0.0
-                            for j in range(3):
-                                dot += G[e, qq, aa, j] * G[e, qq, b, j]
-                            for i in range(3):
-                                for k2 in range(3):
-                                    K[3 * aa + i, 3 * b + k2] += w * (
-                                        mu * h[b, i] * h[aa, k2] + lam * h[aa, i] * h[b, k2]
-                                    )
-                                K[3 * aa + i, 3 * b + i] += w * mu * dot
-            for aa in range(nn):
-                n = nodes[e, aa]
-                for i in range(3):
-                    for j in range(r):
-                        B[3 * aa + i, j] = rows[3 * n + i, j]
-            KB[:, :] = K @ B
-            H += B.T @ KB
-    return 0.5 * (H + H.T)
 
 
 @numba.njit(cache=True)

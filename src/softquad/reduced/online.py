@@ -6,8 +6,9 @@ A ReducedModel binds a ReducedModelFile (basis, ECSW weights) to the System it w
   x_loc(a) = X_loc + c_loc + V_loc a        positions of the q sampled nodes only;
   Pi(a)    = sum_blocks sum_e xi_e W_e(x_loc) - sum_c p_c sum_{t in c} xi_t (V_t(x_loc) - V_t(X));
   g(a)     = V_loc^T f_loc,  f_loc = dPi/dx_loc  (fused numba kernels, softquad.reduced.kernels);
-  H(a)     = sum_e xi_e B_e^T K_e B_e + pressure stiffness (the terms' vectorised element code;
-             needed only when the chord iteration refreshes its tangent);
+  H(a)     = sum_e xi_e B_e^T K_e B_e + pressure stiffness (softquad.reduced.tangent_kernels:
+             the exact law tangents, reduced in the kernel, and the walls' cubic volume
+             polynomials; needed only when the chord iteration refreshes its tangent);
   f_ext    = B (s g - a_frame),  B = V^T M (1 (x) I3)  (r x 3), the body force (loads.py);
   outputs  = tip displacement rows (3k x r), tip-frame nodes and all wall nodes (NodeGather):
              tip positions are linear in a; tip frames and cavity volumes use the reconstructed
@@ -19,7 +20,6 @@ the modified-Newton factor of softquad.reduced.newton apply unchanged.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -28,22 +28,16 @@ from softquad.fem.kinematics import ElementKinematics, element_dofs
 from softquad.materials import Corotational, StableNeoHookean
 from softquad.physics.elasticity import ElasticityTerm
 from softquad.physics.pressure import CavitySurface, triangle_volumes
-from softquad.reduced import kernels
+from softquad.reduced import kernels, reference
 from softquad.reduced.hyper import NodeGather, SampledSet, full_basis
 from softquad.reduced.model_file import ReducedModelFile
 from softquad.reduced.system_hash import system_model_hash
+from softquad.reduced.tangent_kernels import WallPolynomial, elastic_tangent
 from softquad.system.probes import best_fit_rotations
 from softquad.system.system import System
 
 __all__ = ["ReducedModel"]
 
-_EMPTY_BLOCK = (
-    np.zeros((0, 4), np.int64),
-    np.zeros((0, 1, 4, 3)),
-    np.zeros((0, 1)),
-    np.zeros(0),
-    np.zeros(0),
-)
 _NO_WALLS = (np.zeros((0, 3), np.int64), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1))
 
 
@@ -61,21 +55,6 @@ class _Block:
     lam: float
     term: ElasticityTerm  # the same elements as a term on local nodes (Hessians, generic laws)
     sampled: SampledSet  # sqrt(xi)-scaled basis rows, for the reduced Hessian
-
-
-def _element_tangents(b: _Block, x: np.ndarray) -> np.ndarray:
-    """Exact element Hessians (s, 3nn, 3nn) of a few sampled elements through the material
-    law: K_ab = sum_q W G_a C G_b (a serial einsum: for tens of elements it beats the
-    threaded kernel, whose start-up dominates on a loaded machine)."""
-    kin = b.term.kinematics
-    F = np.einsum("eai,eqaj->eqij", x[kin.nodes], kin.grads)
-    s, Q = F.shape[:2]
-    law: Any = b.term.law
-    _, _, C = law.terms(F.reshape(-1, 3, 3), 2, False)
-    C = C.reshape(s, Q, 3, 3, 3, 3)
-    K = np.einsum("eq,eqaj,eqijkl,eqbl->eaibk", kin.weights, kin.grads, C, kin.grads)
-    nd = 3 * kin.nodes.shape[1]
-    return K.reshape(s, nd, nd)
 
 
 class ReducedModel:
@@ -160,6 +139,7 @@ class ReducedModel:
         self._fuse_blocks()
         self.n_cavities = sys_.n_cavities
         self._walls = None
+        self._wall_poly: WallPolynomial | None = None
         if rom.triangle_weights:
             assert ct is not None and walls is not None
             ids = rom.triangle_weights["cavity_walls"].ids
@@ -173,6 +153,18 @@ class ReducedModel:
                 np.asarray(ct.wall_cavity[ids], np.int64),
                 np.ascontiguousarray(rest),
                 SampledSet.build("walls", np.arange(len(ids)), xi, element_dofs(tri), self.rows_loc),
+            )
+            self._wall_poly = WallPolynomial.build(
+                self.base_loc,
+                self.rows_loc,
+                tri,
+                walls.N,
+                walls.dxi,
+                walls.deta,
+                walls.w,
+                xi,
+                self._walls[2],
+                self.n_cavities,
             )
 
     def _fuse_blocks(self) -> None:
@@ -210,6 +202,11 @@ class ReducedModel:
 
         self._snh = self._snh_nominal = fuse("snh")
         self._cor = self._cor_nominal = fuse("corotational")
+        # The sampled elements' basis rows, stacked in kernel order (Stable Neo-Hookean first),
+        # and their transpose: the elastic tangent's Galerkin product is one GEMM (tangent_kernels).
+        nodes = np.vstack([self._snh[0], self._cor[0]])
+        B = self.rows_loc[element_dofs(nodes)].reshape(-1, self.rows_loc.shape[1])
+        self._tangent_rows = (np.ascontiguousarray(B), np.ascontiguousarray(B.T))
 
     def set_stiffness_scales(self, snh: float = 1.0, corotational: float = 1.0) -> None:
         """Scale the moduli of every Stable Neo-Hookean block (the silicone) and every
@@ -261,9 +258,9 @@ class ReducedModel:
     def sampled_positions(self, a: np.ndarray) -> np.ndarray:
         return self.base_loc + (self.rows_loc @ a).reshape(-1, 3)
 
-    def potential(self, a: np.ndarray, order: int, pressures: np.ndarray):
-        """(Pi, g (r,) | None, H (r, r) | None) at reduced coordinates a under cavity pressures
-        (Pa). An inverted element gives an infinite energy, so that the line search backs off."""
+    def kernel_arguments(self, pressures: np.ndarray) -> tuple:
+        """The arrays of kernels.fused_potential after (a, order) under these cavity pressures
+        (Pa): sampled nodes, both laws' element sets, the sampled wall triangles."""
         if self._walls is not None:
             surf, xi, cav, rest, _ = self._walls
             scale = -np.asarray(pressures, float)[cav] * xi
@@ -271,9 +268,13 @@ class ReducedModel:
         else:
             tri, N, dxi, deta, qw = _NO_WALLS
             scale = rest = np.zeros(0)
-        E, g, ok = kernels.fused_potential(  # type: ignore[call-arg]
-            a, self.base_loc, self.rows_loc, order, *self._snh, *self._cor, tri, N, dxi, deta, qw, scale, rest
-        )
+        return (self.base_loc, self.rows_loc, *self._snh, *self._cor, tri, N, dxi, deta, qw, scale, rest)
+
+    def potential(self, a: np.ndarray, order: int, pressures: np.ndarray):
+        """(Pi, g (r,) | None, H (r, r) | None) at reduced coordinates a under cavity pressures
+        (Pa). An inverted element gives an infinite energy, so that the line search backs off."""
+        pot = self.kernel_arguments(pressures)
+        E, g, ok = kernels.fused_potential(a, pot[0], pot[1], order, *pot[2:])  # type: ignore[call-arg]
         if not ok:
             return np.inf, np.full(self.r, np.nan), None
         H = self.tangent(a, pressures) if order >= 2 else None
@@ -288,52 +289,34 @@ class ReducedModel:
     def tangent_parts(self, a: np.ndarray, pressures: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """(elastic tangent, pressure stiffness or None) at a: the pressure stiffness
         -p d2V/dx2 is indefinite, and the plant drops it where it makes the Newton matrix
-        indefinite (as the full solver's "projected_no_pressure" fallback does)."""
-        x = self.sampled_positions(a)
-        if not self.exact_spine_tangent:
-            H = kernels.fused_tangent(a, self.base_loc, self.rows_loc, *self._snh, *self._cor)  # type: ignore[call-arg]
-        else:
-            # The spine's corotational tangent is exact only with dR/dF: the law's analytic
-            # eigensystem (few elements, but ~10x the cost of the fixed-rotation kernel, whose
-            # plain chord iterations converge at a linear rate of about 0.3 once the spine
-            # rotates; with BFGS updates that rate is recovered).
-            H = kernels.fused_tangent(a, self.base_loc, self.rows_loc, *self._snh, *_EMPTY_BLOCK)  # type: ignore[call-arg]
-            for b in self.blocks:
-                if b.kind == "corotational":
-                    h_el = _element_tangents(b, x)
-                    scale = self._cor[3][0] / b.mu if len(self._cor[3]) else 1.0
-                    H = H + scale * np.asarray(b.sampled.reduce(matrices=h_el)[2])
-        if self._walls is None or not np.any(pressures):
+        indefinite (as the full solver's "projected_no_pressure" fallback does).
+
+        The elastic tangent is exact for both laws (the spine's corotational tangent with its
+        rotation-variant part: with the fixed-rotation stiffness, exact_spine_tangent = False,
+        the chord iterations converge at a linear rate of about 0.3 once the spine rotates);
+        both parts come from softquad.reduced.tangent_kernels."""
+        a = np.ascontiguousarray(a, dtype=float)
+        H = elastic_tangent(  # type: ignore[call-arg]
+            a,
+            self.base_loc,
+            self.rows_loc,
+            *self._snh,
+            *self._cor,
+            *self._tangent_rows,
+            not self.exact_spine_tangent,
+        )
+        if self._wall_poly is None or not np.any(pressures):
             return H, None
-        surf, xi, cav, _, sampled = self._walls
-        p = np.asarray(pressures, float)[cav]
-        return H, sampled.reduce(matrices=surf.hessian(x) * (-p)[:, None, None])[2]
+        return H, self._wall_poly.stiffness(a, pressures)
+
+    def reference_tangent_parts(self, a: np.ndarray, pressures: np.ndarray):
+        """tangent_parts through the laws' NumPy code (softquad.reduced.reference)."""
+        return reference.reference_tangent_parts(self, a, pressures)
 
     def reference_potential(self, a: np.ndarray, order: int, pressures: np.ndarray):
         """The same potential through the terms' own vectorised element code (exact element
         Hessians): the reference the fused kernels are tested against."""
-        x = self.sampled_positions(a)
-        E, g, H = 0.0, np.zeros(self.r), np.zeros((self.r, self.r))
-        for b in self.blocks:
-            e_el, g_el, h_el = b.term.element_values(x, max(order, 1), project=False)
-            assert g_el is not None
-            e2, g2, h2 = b.sampled.reduce(e_el, g_el.reshape(len(e_el), -1), h_el)
-            E += e2
-            g += np.asarray(g2)
-            if h2 is not None:
-                H += h2
-        if self._walls is not None:
-            surf, xi, cav, rest, sampled = self._walls
-            p = -np.asarray(pressures, float)[cav]
-            vol = triangle_volumes(x, surf)
-            gt = surf.gradient(x).reshape(len(p), -1) * p[:, None]
-            ht = surf.hessian(x) * p[:, None, None] if order >= 2 else None
-            e2, g2, h2 = sampled.reduce(p * (vol - rest), gt, ht)
-            E += e2
-            g += np.asarray(g2)
-            if h2 is not None:
-                H += h2
-        return E, (g if order >= 1 else None), (H if order >= 2 else None)
+        return reference.reference_potential(self, a, order, pressures)
 
     def elastic_tangent(self, a: np.ndarray) -> np.ndarray:
         """Reduced elastic tangent (PSD-projected elements), for stiffness-proportional damping."""

@@ -1,0 +1,235 @@
+"""Reduced Newton matrices of the sampled elements and wall triangles, in compiled code.
+
+Elastic part (one numba call): H = sum_e B_e^T K_e B_e over the sampled elements (ECSW weights
+already in the integration weights W), where K_e is the exact element Hessian of the material
+law at one integration point from softquad.fem.law_kernels (the same closed forms as the full
+model: Stable Neo-Hookean, and the corotational law with its rotation-variant part from the
+analytic eigensystem), and B_e the element's rows of the sampled basis. The Galerkin product is
+done in the kernel, element by element (K_e B_e, then the upper triangle of B_e^T (K_e B_e)), so
+no (s, nd, nd) or (s, nd, r) arrays are formed. `fixed_rotation` keeps the older cheap spine
+tangent (SOFA's R K0 R^T, exact at rest) for comparison.
+
+Pressure part: the cavity potential -sum_c p_c sum_{t in c} xi_t V_t(x(a)) of the sampled walls
+is a cubic polynomial in a for any triangle order (V_t = 1/3 sum_q w x.(x_xi x x_eta) is
+trilinear in the nodal positions, and x is affine in a). So its Hessian is affine in a,
+    H_p(a) = -sum_c p_c (H0_c + T_c a),
+with H0_c (r, r) the Hessian of cavity c's sampled volume at a = 0 and T_c (r, r, r) its
+(constant, symmetric) third derivative, built once (WallPolynomial). Online that is one
+matrix-vector product of r^3 c flops instead of 184 9x9 triangle Hessians and their products.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softquad.fem import law_kernels as lk
+from softquad.fem.kernels import HAVE_NUMBA
+
+if not HAVE_NUMBA:  # pragma: no cover - numba is a dependency
+    raise ImportError("softquad.reduced needs numba")
+
+import numba
+
+from softquad.reduced.kernels import polar_rotation
+
+
+@numba.njit(cache=True)
+def _times_basis(K, B, off, KB):  # pragma: no cover - compiled
+    """KB[off:off+nd] = K B[off:off+nd] (nd x r) for one element's (nd, nd) matrix K."""
+    nd = K.shape[0]
+    r = B.shape[1]
+    for i in range(nd):
+        t = KB[off + i]
+        for j in range(r):
+            t[j] = 0.0
+        for k in range(nd):
+            c = K[i, k]
+            b = B[off + k]
+            for j in range(r):
+                t[j] += c * b[j]
+
+
+@numba.njit(cache=True)
+def _fixed_rotation_point(mu, lam, F, Gq, w, nn, K, h, R):  # pragma: no cover - compiled
+    """SOFA's corotational stiffness R K0 R^T at one point (K0 the small-strain tangent):
+    K_ab = w [mu (G_a . G_b) I + mu h_b (x) h_a + lam h_a (x) h_b], h = R G (full blocks)."""
+    if not polar_rotation(F, R):
+        R[:, :] = 0.0
+        for i in range(3):
+            R[i, i] = 1.0
+    for aa in range(nn):
+        for i in range(3):
+            h[aa, i] = R[i, 0] * Gq[aa, 0] + R[i, 1] * Gq[aa, 1] + R[i, 2] * Gq[aa, 2]
+    for aa in range(nn):
+        for b in range(nn):
+            dot = Gq[aa, 0] * Gq[b, 0] + Gq[aa, 1] * Gq[b, 1] + Gq[aa, 2] * Gq[b, 2]
+            for i in range(3):
+                for k2 in range(3):
+                    K[3 * aa + i, 3 * b + k2] += w * (mu * h[b, i] * h[aa, k2] + lam * h[aa, i] * h[b, k2])
+                K[3 * aa + i, 3 * b + i] += w * mu * dot
+
+
+@numba.njit(cache=True)
+def _positions(a, base, rows):  # pragma: no cover - compiled
+    q3, r = rows.shape
+    x = np.empty((q3 // 3, 3))
+    for n in range(q3 // 3):
+        for i in range(3):
+            s = base[n, i]
+            row = rows[3 * n + i]
+            for j in range(r):
+                s += row[j] * a[j]
+            x[n, i] = s
+    return x
+
+
+@numba.njit(cache=True)
+def _gradient_of_point(x, nodes, G, e, qq, F):  # pragma: no cover - compiled
+    nn = nodes.shape[1]
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for aa in range(nn):
+                s += x[nodes[e, aa], i] * G[e, qq, aa, j]
+            F[i, j] = s
+
+
+@numba.njit(cache=True)
+def elastic_tangent(
+    a,
+    base,
+    rows,
+    snh_nodes,
+    snh_G,
+    snh_W,
+    snh_mu,
+    snh_lam,
+    cor_nodes,
+    cor_G,
+    cor_W,
+    cor_mu,
+    cor_lam,
+    B,
+    Bt,
+    fixed_rotation,
+):  # pragma: no cover - compiled
+    """Reduced elastic tangent (r, r) of the sampled Stable Neo-Hookean and corotational
+    elements at x = base + rows a (module doc); exact for both laws unless fixed_rotation.
+    B (s nd, r): the elements' basis rows stacked (Stable Neo-Hookean first), Bt = B^T
+    (contiguous): H = Bt (K B) is one GEMM after the per-element products K_e B_e."""
+    r = rows.shape[1]
+    x = _positions(a, base, rows)
+    F = np.empty((3, 3))
+    P = np.empty((3, 3))
+    R = np.empty((3, 3))
+    KB = np.empty_like(B)
+    off = 0
+    for block in range(2):
+        nodes = snh_nodes if block == 0 else cor_nodes
+        G = snh_G if block == 0 else cor_G
+        W = snh_W if block == 0 else cor_W
+        m, Q = W.shape
+        nn = nodes.shape[1]
+        nd = 3 * nn
+        sc = lk.make_scratch(nn)
+        K = np.empty((nd, nd))
+        h = np.empty((nn, 3))
+        for e in range(m):
+            K[:, :] = 0.0
+            for qq in range(Q):
+                _gradient_of_point(x, nodes, G, e, qq, F)
+                Gq = G[e, qq]
+                w = W[e, qq]
+                if block == 0:
+                    lk.point(0, snh_mu[e], snh_lam[e], F, Gq, w, nn, 2, 0, P, K, sc)  # SNH exact
+                elif fixed_rotation:
+                    _fixed_rotation_point(cor_mu[e], cor_lam[e], F, Gq, w, nn, K, h, R)
+                else:
+                    lk.point(2, cor_mu[e], cor_lam[e], F, Gq, w, nn, 2, 0, P, K, sc)  # COROT exact
+            if block == 0 or not fixed_rotation:  # law_kernels fills the upper block triangle
+                for i in range(nd):
+                    for j in range(i + 1, nd):
+                        K[j, i] = K[i, j]
+            _times_basis(K, B, off, KB)
+            off += nd
+    if off == 0:
+        return np.zeros((r, r))
+    H = np.dot(Bt, KB)  # BLAS GEMM
+    return 0.5 * (H + H.T)
+
+
+@dataclass(frozen=True)
+class WallPolynomial:
+    """Sampled cavity volumes as cubic polynomials of a (module doc): per cavity c the Hessian
+    at a = 0, H0 (c, r, r), and the third derivative T (c, r, r, r), stored as (c r r, r)."""
+
+    H0: np.ndarray
+    T: np.ndarray
+
+    @classmethod
+    def build(
+        cls,
+        base: np.ndarray,
+        rows: np.ndarray,
+        tri: np.ndarray,
+        N: np.ndarray,
+        dxi: np.ndarray,
+        deta: np.ndarray,
+        qw: np.ndarray,
+        xi: np.ndarray,
+        cavity: np.ndarray,
+        n_cavities: int,
+    ) -> WallPolynomial:
+        """base (q, 3), rows (3q, r): the sampled nodes; tri (k, nt) local node ids; N, dxi,
+        deta (Q, nt) and qw (Q,) the triangle quadrature; xi (k,) ECSW weights; cavity (k,)."""
+        r = rows.shape[1]
+        B = rows.reshape(-1, 3, r)[tri]  # (k, nt, 3, r)
+        Xn = base[tri]  # (k, nt, 3)
+        # Per triangle and point: columns of det[X, X_xi, X_eta] = X0 + U a etc.
+        U, S, E = (np.einsum("qa,kair->kqir", M, B) for M in (N, dxi, deta))
+        X0, S0, E0 = (np.einsum("qa,kai->kqi", M, Xn) for M in (N, dxi, deta))
+        w = xi[:, None] * qw[None, :] / 3.0  # (k, Q)
+        H0 = np.zeros((n_cavities, r, r))
+        T = np.zeros((n_cavities, r, r, r))
+        for c in range(n_cavities):
+            sel = cavity == c
+            if not np.any(sel):
+                continue
+            u, s, e, x0, s0, e0, wc = U[sel], S[sel], E[sel], X0[sel], S0[sel], E0[sel], w[sel]
+            # d2/da_i da_j det[X, Xs, Xt] at a = 0 = M_ij + M_ji with
+            # M_ij = det[U_i, S_j, Xt0] + det[U_i, Xs0, E_j] + det[X0, S_i, E_j].
+            se0 = np.cross(s, e0[..., None], axis=2)  # S_j x Xt0, (k, Q, 3, r)
+            s0e = np.cross(s0[..., None], e, axis=2)  # Xs0 x E_j
+            ex0 = np.cross(e, x0[..., None], axis=2)  # E_j x X0
+            M = np.einsum("kq,kqai,kqaj->ij", wc, u, se0 + s0e) + np.einsum("kq,kqai,kqaj->ij", wc, s, ex0)
+            H0[c] = M + M.T
+            # Third derivative: D_ijk = sum w U_i . (S_j x E_k), symmetrised over the 6 orders.
+            SxE = np.cross(s[..., :, None], e[..., None, :], axis=2)  # (k, Q, 3, r, r)
+            D = np.einsum("kq,kqai,kqajl->ijl", wc, u, SxE)
+            T[c] = D + D.transpose(0, 2, 1) + D.transpose(1, 0, 2) + D.transpose(1, 2, 0)
+            T[c] += D.transpose(2, 0, 1) + D.transpose(2, 1, 0)
+        return cls(np.ascontiguousarray(H0), np.ascontiguousarray(T.reshape(n_cavities * r * r, r)))
+
+    def stiffness(self, a: np.ndarray, pressures: np.ndarray) -> np.ndarray:
+        """The pressure stiffness -sum_c p_c (H0_c + T_c a) (r, r), N/m in reduced units."""
+        return wall_stiffness(
+            np.ascontiguousarray(a, dtype=float), np.asarray(pressures, dtype=float), self.H0, self.T
+        )
+
+
+@numba.njit(cache=True)
+def wall_stiffness(a, pressures, H0, T):  # pragma: no cover - compiled
+    """-sum_c p_c (H0_c + T_c a) (WallPolynomial: H0 (c, r, r), T (c r r, r))."""
+    c, r = H0.shape[0], H0.shape[1]
+    Ta = np.dot(T, a)  # BLAS gemv, (c r r,)
+    H = np.zeros((r, r))
+    for k in range(c):
+        p = pressures[k]
+        if p == 0.0:
+            continue
+        for i in range(r):
+            for j in range(r):
+                H[i, j] -= p * (H0[k, i, j] + Ta[(k * r + i) * r + j])
+    return H
