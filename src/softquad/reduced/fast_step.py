@@ -33,8 +33,8 @@ WHY_START, WHY_MATRIX_NOT_FINITE, WHY_MATRIX_ZERO, WHY_NO_DECREASE, WHY_MAX_ITER
 
 
 @numba.njit(cache=True)
-def _all_finite(v):  # noqa: SIM110  # pragma: no cover - compiled (no generators in numba)
-    for x in v.ravel():
+def _all_finite(v):  # pragma: no cover - compiled
+    for x in v.ravel():  # noqa: SIM110 (a loop: numba compiles no generators)
         if not np.isfinite(x):
             return False
     return True

@@ -32,7 +32,7 @@ from softquad.reduced import kernels, reference
 from softquad.reduced.hyper import NodeGather, SampledSet, full_basis
 from softquad.reduced.model_file import ReducedModelFile
 from softquad.reduced.system_hash import system_model_hash
-from softquad.reduced.tangent_kernels import WallPolynomial, elastic_tangent
+from softquad.reduced.tangent_kernels import WallPolynomial, deformation_gradient_rows, elastic_tangent
 from softquad.system.probes import best_fit_rotations
 from softquad.system.system import System
 
@@ -202,11 +202,10 @@ class ReducedModel:
 
         self._snh = self._snh_nominal = fuse("snh")
         self._cor = self._cor_nominal = fuse("corotational")
-        # The sampled elements' basis rows, stacked in kernel order (Stable Neo-Hookean first),
-        # and their transpose: the elastic tangent's Galerkin product is one GEMM (tangent_kernels).
-        nodes = np.vstack([self._snh[0], self._cor[0]])
-        B = self.rows_loc[element_dofs(nodes)].reshape(-1, self.rows_loc.shape[1])
-        self._tangent_rows = (np.ascontiguousarray(B), np.ascontiguousarray(B.T))
+        # dF/da of every sampled integration point in kernel order (Stable Neo-Hookean first) and
+        # its transpose: the elastic tangent's Galerkin product is one GEMM (tangent_kernels).
+        D = np.vstack([deformation_gradient_rows(self.rows_loc, f[0], f[1]) for f in (self._snh, self._cor)])
+        self._tangent_rows = (D, np.ascontiguousarray(D.T))
 
     def set_stiffness_scales(self, snh: float = 1.0, corotational: float = 1.0) -> None:
         """Scale the moduli of every Stable Neo-Hookean block (the silicone) and every

@@ -111,53 +111,63 @@ def elastic_tangent(
     cor_W,
     cor_mu,
     cor_lam,
-    B,
-    Bt,
+    D,
+    Dt,
     fixed_rotation,
 ):  # pragma: no cover - compiled
     """Reduced elastic tangent (r, r) of the sampled Stable Neo-Hookean and corotational
     elements at x = base + rows a (module doc); exact for both laws unless fixed_rotation.
-    B (s nd, r): the elements' basis rows stacked (Stable Neo-Hookean first), Bt = B^T
-    (contiguous): H = Bt (K B) is one GEMM after the per-element products K_e B_e."""
+
+    D (9 s Q, r): dF/da of every sampled integration point (deformation_gradient_rows), Dt = D^T
+    (contiguous). The point's material tangent C (9 x 9) is law_kernels' element Hessian of a
+    three-"node" element with gradients G_a = e_a (then K[3a+i, 3b+k] = w dP_ia/dF_kb), so
+    H = sum_points D_p^T C_p D_p = Dt (C D): per point a 9 x 9 by 9 x r product, then one GEMM."""
     r = rows.shape[1]
     x = _positions(a, base, rows)
     F = np.empty((3, 3))
     P = np.empty((3, 3))
     R = np.empty((3, 3))
-    KB = np.empty_like(B)
+    eye = np.eye(3)
+    sc = lk.make_scratch(3)
+    C = np.empty((9, 9))
+    h = np.empty((3, 3))
+    CD = np.empty_like(D)
     off = 0
     for block in range(2):
         nodes = snh_nodes if block == 0 else cor_nodes
         G = snh_G if block == 0 else cor_G
         W = snh_W if block == 0 else cor_W
         m, Q = W.shape
-        nn = nodes.shape[1]
-        nd = 3 * nn
-        sc = lk.make_scratch(nn)
-        K = np.empty((nd, nd))
-        h = np.empty((nn, 3))
         for e in range(m):
-            K[:, :] = 0.0
             for qq in range(Q):
                 _gradient_of_point(x, nodes, G, e, qq, F)
-                Gq = G[e, qq]
                 w = W[e, qq]
+                C[:, :] = 0.0
                 if block == 0:
-                    lk.point(0, snh_mu[e], snh_lam[e], F, Gq, w, nn, 2, 0, P, K, sc)  # SNH exact
+                    lk.point(0, snh_mu[e], snh_lam[e], F, eye, w, 3, 2, 0, P, C, sc)  # SNH exact
                 elif fixed_rotation:
-                    _fixed_rotation_point(cor_mu[e], cor_lam[e], F, Gq, w, nn, K, h, R)
+                    _fixed_rotation_point(cor_mu[e], cor_lam[e], F, eye, w, 3, C, h, R)
                 else:
-                    lk.point(2, cor_mu[e], cor_lam[e], F, Gq, w, nn, 2, 0, P, K, sc)  # COROT exact
-            if block == 0 or not fixed_rotation:  # law_kernels fills the upper block triangle
-                for i in range(nd):
-                    for j in range(i + 1, nd):
-                        K[j, i] = K[i, j]
-            _times_basis(K, B, off, KB)
-            off += nd
+                    lk.point(2, cor_mu[e], cor_lam[e], F, eye, w, 3, 2, 0, P, C, sc)  # COROT exact
+                if block == 0 or not fixed_rotation:  # law_kernels fills the upper block triangle
+                    for i in range(9):
+                        for j in range(i + 1, 9):
+                            C[j, i] = C[i, j]
+                _times_basis(C, D, off, CD)
+                off += 9
     if off == 0:
         return np.zeros((r, r))
-    H = np.dot(Bt, KB)  # BLAS GEMM
+    H = np.dot(Dt, CD)  # BLAS GEMM
     return 0.5 * (H + H.T)
+
+
+def deformation_gradient_rows(rows: np.ndarray, nodes: np.ndarray, grads: np.ndarray) -> np.ndarray:
+    """dF/da (9 m Q, r) of m elements' integration points: row 9 (e Q + q) + 3 j + i is
+    dF_ij/da = sum_n G[e, q, n, j] rows[3 nodes[e, n] + i] (the order of elastic_tangent's C)."""
+    r = rows.shape[1]
+    Bn = rows.reshape(-1, 3, r)[nodes]  # (m, nn, 3, r)
+    D = np.einsum("eqnj,enir->eqjir", grads, Bn)
+    return np.ascontiguousarray(D.reshape(-1, r))
 
 
 @dataclass(frozen=True)
