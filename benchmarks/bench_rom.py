@@ -5,6 +5,7 @@
     python benchmarks/bench_rom.py sweep     --rom DIR --ref REF --out F  error vs modes / elements
     python benchmarks/bench_rom.py limits    --rom DIR                    beyond training
     python benchmarks/bench_rom.py speed     --rom DIR                    ms per step, steps/s
+    python benchmarks/bench_rom.py speed     --rom DIR --no-env           ROM steps only (no gym envs)
 
 Held-out cases (none is in the training set, which has random PCHIP sequences of seed 0):
   paper     eq. 2-3 with the paper's A = P0 = 0.65 scene values, f = 0.05 Hz, one period, dt 0.1 s,
@@ -263,7 +264,12 @@ def cmd_plot(args) -> None:
     for modes in sorted({r["modes"] for r in rows}):
         rs = sorted((r for r in rows if r["modes"] == modes), key=lambda r: r["elements"])
         for ax, case in zip(axes, ("paper", "steps"), strict=True):
-            ax.loglog([r["elements"] for r in rs], [r[f"{case}_tip_max_pct"] for r in rs], "o-", label=f"r = {modes}")
+            ax.loglog(
+                [r["elements"] for r in rs],
+                [r[f"{case}_tip_max_pct"] for r in rs],
+                "o-",
+                label=f"r = {modes}",
+            )
     for ax, case in zip(axes, ("paper periodic (0.05 Hz)", "random steps"), strict=True):
         ax.axhline(2.0, color="k", lw=0.8, ls="--")
         ax.set_xlabel("sampled elements (of 4143)")
@@ -370,8 +376,15 @@ def cmd_speed(args) -> None:
 
             for _ in range(20):
                 step()
-            res[f"rom_step_ms_{n_arms}arm"] = 1e3 * _min_time(step, args.repeats, 50)
+            its = []
+
+            def counted(step=step, plant=plant, its=its):
+                step()
+                its.append(plant.last_report.iterations)
+
+            res[f"rom_step_ms_{n_arms}arm"] = 1e3 * _min_time(counted, args.repeats, 50)
             res[f"rom_step_cpu_ms_{n_arms}arm"] = 1e3 * CPU_TIMES[-1]
+            res[f"rom_newton_iterations_per_step_{n_arms}arm"] = float(np.mean(its)) / n_arms
             if n_arms == 1:
                 # The PI experiment's input: the paper's control step (16.2 ms at the coarse
                 # arm's scale) and a slow ramp of cavities 2 and 4 (1 kPa/s from 20 kPa).
@@ -404,7 +417,8 @@ def cmd_speed(args) -> None:
             res["fem_step_cpu_ms_1arm"] = 1e3 * CPU_TIMES[-1]
             res["speedup_1arm_wall"] = res["fem_step_ms_1arm"] / res["rom_step_ms_1arm"]
             res["speedup_1arm_cpu"] = res["fem_step_cpu_ms_1arm"] / res["rom_step_cpu_ms_1arm"]
-        res.update(env_speed(args))
+        if not args.no_env:
+            res.update(env_speed(args))
     for k2, v in res.items():
         print(f"{k2}: {v:.4g}")
 
@@ -469,6 +483,7 @@ def main(argv=None) -> int:
         p.add_argument("--dt", type=float, default=0.02)
         p.add_argument("--repeats", type=int, default=5)
         p.add_argument("--fem", action="store_true")
+        p.add_argument("--no-env", action="store_true", help="speed: skip the gym environment timings")
         p.add_argument("--train-max-kpa", type=float, default=45.0)
     args = ap.parse_args(argv)
     {

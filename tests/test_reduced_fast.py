@@ -8,6 +8,8 @@ that NumPy tangent (the plant before the compiled path), on the tiny arm's ROM.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from test_reduced_rom import tiny_rom_dir
@@ -15,8 +17,11 @@ from threadpoolctl import threadpool_limits
 
 from softquad.arm.scene import build_arm_scene
 from softquad.control.periodic import periodic_pressures
+from softquad.errors import SceneError
 from softquad.model.state import Control
-from softquad.plants.rom import RomArmPlant
+from softquad.plants.rom import DEFAULT_NEWTON, RomArmPlant
+from softquad.reduced.fast_step import compiled_implicit_euler_step
+from softquad.reduced.newton import ReducedExitStatus
 from softquad.reduced.tangent_kernels import WallPolynomial
 
 P = np.array([10e3, 30e3, 0.0, 20e3])
@@ -154,3 +159,33 @@ def test_compiled_and_python_newton_share_the_tangent_cache(rom_dir):
         b.step(Control(periodic_pressures(k * 0.02, 25e3, 35e3, 0.5)), 0.02)
         out.append(b.a.copy())
     assert _rel(np.array(out), s_a) < 1e-8
+
+
+@pytest.mark.parametrize("max_iterations", [1, 2])
+def test_compiled_failures_are_reported_as_the_python_loop_reports_them(rom_dir, max_iterations):
+    """A solve stopped by max_iterations: same status, iterate, history and message."""
+    scene = build_arm_scene(level="tiny")
+    opts = dataclasses.replace(DEFAULT_NEWTON, rtol=1e-13, max_iterations=max_iterations)
+    reports = []
+    for compiled in (True, False):
+        plant = RomArmPlant(scene, rom_dir, newton=opts)
+        plant.compiled_newton = compiled
+        a1, _, rep = plant._solve(0, np.array([30e3, 0.0, 10e3, 0.0]), plant.model.gravity, 0.02)
+        reports.append((a1, rep))
+    (a_c, c), (a_p, p) = reports
+    assert c.status is p.status is ReducedExitStatus.MAX_ITERATIONS
+    assert c.message == p.message and "did not converge in" in c.message
+    assert (c.iterations, c.tangent_evaluations, c.line_search_evals) == (
+        p.iterations,
+        p.tangent_evaluations,
+        p.line_search_evals,
+    )
+    np.testing.assert_allclose(c.history, p.history, rtol=1e-8)
+    assert _rel(a_c, a_p) < 1e-8
+
+
+def test_compiled_step_rejects_a_bad_time_step(plant):
+    with pytest.raises(SceneError, match="time step"):
+        compiled_implicit_euler_step(
+            plant.model, np.zeros(plant.r), np.zeros(plant.r), 0.0, P, np.zeros(plant.r)
+        )

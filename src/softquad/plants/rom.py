@@ -213,9 +213,7 @@ class RomArmPlant:
         C = rayleigh_damping(model.reduced_mass, K, alpha, beta)
         scale += float(np.linalg.norm(model.reduced_mass @ self.v[k])) / dt
         if self.compiled_newton:
-            if not (np.isfinite(dt) and dt > 0):
-                raise SceneError(f"time step dt must be a positive number of seconds, got {dt!r}")
-            return fast_step.run_step(
+            return fast_step.compiled_implicit_euler_step(
                 model,
                 a0,
                 self.v[k],

@@ -18,14 +18,27 @@ from compiled code.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
-from softquad.reduced.dense import _cholesky, _cholesky_solve
+from softquad.errors import SceneError
+from softquad.reduced.dense import DenseSpdFactor, _cholesky, _cholesky_solve
 from softquad.reduced.kernels import fused_potential
-from softquad.reduced.newton import _ENERGY_ROUND_OFF
+from softquad.reduced.newton import (
+    _ENERGY_ROUND_OFF,
+    ReducedExitStatus,
+    ReducedNewtonOptions,
+    ReducedReport,
+    TangentCache,
+)
 from softquad.reduced.tangent_kernels import elastic_tangent, wall_stiffness
+
+if TYPE_CHECKING:
+    from softquad.reduced.online import ReducedModel
+
+__all__ = ["compiled_implicit_euler_step"]
 
 # Status codes of the compiled loop (ReducedExitStatus by index) and reasons for the message.
 STATUS_NAMES = ("CONVERGED", "MAX_ITERATIONS", "NON_FINITE", "LINE_SEARCH_FAILED", "NOT_POSITIVE_DEFINITE")
@@ -233,15 +246,37 @@ def step(
     return a, 1, WHY_MAX_ITERATIONS, rep_it, hist[nh - 1], tol, E, n_tan, n_mod, n_ls, hist[:nh], put
 
 
-def run_step(model, a0, v0, dt, pressures, f_ext, damping, force_scale, options, cache, length_scale):
-    """softquad.reduced.newton.implicit_euler_step with RomArmPlant's potential, compiled
-    (module doc). Returns (a1, v1, ReducedReport)."""
-    from softquad.reduced.dense import DenseSpdFactor
-    from softquad.reduced.newton import ReducedExitStatus, ReducedReport
-
+def compiled_implicit_euler_step(
+    model: ReducedModel,
+    a0: np.ndarray,
+    v0: np.ndarray,
+    dt: float,
+    pressures: np.ndarray,
+    f_ext: np.ndarray,
+    damping: np.ndarray | None = None,
+    force_scale: float | None = None,
+    options: ReducedNewtonOptions | None = None,
+    cache: TangentCache | None = None,
+    length_scale: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, ReducedReport]:
+    """One converged implicit Euler step of `model` under cavity pressures (Pa) and the reduced
+    load f_ext (r,): softquad.reduced.newton.implicit_euler_step with RomArmPlant's potential
+    and Newton matrix, compiled (module doc). damping: C_r (r, r) or None; force_scale: default
+    |f_ext| + |pressure load at a0| + |M_r v0| / dt (RomArmPlant's); options: default
+    ReducedNewtonOptions() (RomArmPlant passes its DEFAULT_NEWTON: chord + BFGS); cache: the
+    chord matrix kept between steps (the same TangentCache as the Python loop's). Returns
+    (a1, v1, report); a failed solve is reported in report.status, not raised."""
     t0 = time.perf_counter()
-    opt = options
+    opt = options or ReducedNewtonOptions()
+    if not (np.isfinite(dt) and dt > 0):
+        raise SceneError(f"time step dt must be a positive number of seconds, got {dt!r}")
     r = model.r
+    if force_scale is None:
+        force_scale = float(
+            np.linalg.norm(f_ext)
+            + np.linalg.norm(model.pressure_load(a0, pressures))
+            + np.linalg.norm(model.reduced_mass @ v0) / dt
+        )
     a0 = np.asarray(a0, dtype=float)
     a_pred = a0 + dt * np.asarray(v0, dtype=float)
     M = model.reduced_mass
