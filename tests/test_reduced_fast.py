@@ -22,7 +22,7 @@ from softquad.model.state import Control
 from softquad.plants.rom import DEFAULT_NEWTON, RomArmPlant
 from softquad.reduced.fast_step import compiled_implicit_euler_step
 from softquad.reduced.newton import ReducedExitStatus
-from softquad.reduced.tangent_kernels import WallPolynomial
+from softquad.reduced.wall_polynomial import WallPolynomial
 
 P = np.array([10e3, 30e3, 0.0, 20e3])
 
@@ -189,3 +189,13 @@ def test_compiled_step_rejects_a_bad_time_step(plant):
         compiled_implicit_euler_step(
             plant.model, np.zeros(plant.r), np.zeros(plant.r), 0.0, P, np.zeros(plant.r)
         )
+
+
+def test_output_volumes_equal_the_triangle_sums(plant, bent):
+    """The outputs' cavity volumes (cubic polynomials of a) equal the volumes of all
+    reconstructed wall triangles, and the rotations those of the fused observe kernel."""
+    m = plant.model
+    for a in (np.zeros(m.r), bent, 2.5 * bent):
+        _, rot, vols = m.outputs(a)
+        np.testing.assert_allclose(vols, m.cavity_volumes(a), rtol=1e-12)
+        np.testing.assert_allclose(rot, m.tip_rotations(a), rtol=0, atol=1e-12)

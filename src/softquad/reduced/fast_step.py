@@ -33,7 +33,8 @@ from softquad.reduced.newton import (
     ReducedReport,
     TangentCache,
 )
-from softquad.reduced.tangent_kernels import elastic_tangent, wall_stiffness
+from softquad.reduced.tangent_kernels import elastic_tangent
+from softquad.reduced.wall_polynomial import wall_stiffness
 
 if TYPE_CHECKING:
     from softquad.reduced.online import ReducedModel

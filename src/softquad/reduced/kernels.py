@@ -348,6 +348,12 @@ def observe(
     qw3 = wall_rows.shape[0]
     xw = wall_base + np.dot(wall_rows, a).reshape(qw3 // 3, 3)
     vols = triangle_volumes(xw, tri, N, dxi, deta, qw, cavity, n_cavities)
+    return vols, tip_frames(a, frame_base, frame_rows, frame_local, frame_rest)
+
+
+@numba.njit(cache=True)
+def tip_frames(a, frame_base, frame_rows, frame_local, frame_rest):  # pragma: no cover - compiled
+    """The tip-frame rotations (k, 3, 3) of observe."""
     qf3 = frame_rows.shape[0]
     xf = frame_base + np.dot(frame_rows, a).reshape(qf3 // 3, 3)
     k, pp = frame_local.shape
@@ -373,4 +379,4 @@ def observe(
         for i in range(3):
             U[i, 2] *= 1.0 if d >= 0 else -1.0
         rot[t] = U @ Vt
-    return vols, rot
+    return rot

@@ -32,7 +32,8 @@ from softquad.reduced import kernels, reference
 from softquad.reduced.hyper import NodeGather, SampledSet, full_basis
 from softquad.reduced.model_file import ReducedModelFile
 from softquad.reduced.system_hash import system_model_hash
-from softquad.reduced.tangent_kernels import WallPolynomial, deformation_gradient_rows, elastic_tangent
+from softquad.reduced.tangent_kernels import deformation_gradient_rows, elastic_tangent
+from softquad.reduced.wall_polynomial import WallPolynomial
 from softquad.system.probes import best_fit_rotations
 from softquad.system.system import System
 
@@ -248,11 +249,26 @@ class ReducedModel:
         self._frame_rest = np.ascontiguousarray(P.frame_rest_offsets, dtype=float)
         ct = sys_.cavity_term
         self._volume = None
+        self._volume_poly: WallPolynomial | None = None
         if ct is not None and ct.walls is not None:
             w = ct.walls
             g = NodeGather.build(w.triangles.ravel(), sys_.rest_positions, self.V, self.c)
             tri = np.ascontiguousarray(np.searchsorted(g.nodes, w.triangles))
             self._volume = (g, tri, w, np.asarray(ct.wall_cavity, np.int64))
+            # All cavity volumes as cubic polynomials of a (wall_polynomial; weights one): the
+            # outputs' volumes without reconstructing every wall node.
+            self._volume_poly = WallPolynomial.build(
+                g.base,
+                g.rows,
+                tri,
+                w.N,
+                w.dxi,
+                w.deta,
+                w.w,
+                np.ones(len(tri)),
+                self._volume[3],
+                self.n_cavities,
+            )
 
     # ------------------------------------------------------------------ potential
     def sampled_positions(self, a: np.ndarray) -> np.ndarray:
@@ -361,32 +377,18 @@ class ReducedModel:
         return kernels.triangle_volumes(g.positions(a), tri, w.N, w.dxi, w.deta, w.w, cav, self.n_cavities)
 
     def outputs(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(tip displacements (k, 3), tip rotations (k, 3, 3), cavity volumes (c,)) in one
-        kernel call (kernels.observe); rotations fall back to the SVD where the patch's
+        """(tip displacements (k, 3), tip rotations (k, 3, 3), cavity volumes (c,)): volumes
+        from their cubic polynomials in a (equal to cavity_volumes to round-off), rotations in
+        one kernel call (kernels.tip_frames); rotations fall back to the SVD where the patch's
         cross-covariance is singular or reflected."""
-        if self._volume is None:
+        if self._volume_poly is None:
             return self.tip_displacements(a), self.tip_rotations(a), np.zeros(0)
-        g, tri, w, cav = self._volume
+        a = np.asarray(a, dtype=float)
         fg = self.frame_gather
-        vols, rot = kernels.observe(
-            a,
-            g.base,
-            g.rows,
-            tri,
-            w.N,
-            w.dxi,
-            w.deta,
-            w.w,
-            cav,
-            self.n_cavities,
-            fg.base,
-            fg.rows,
-            self._frame_local,
-            self._frame_rest,
-        )
+        rot = kernels.tip_frames(a, fg.base, fg.rows, self._frame_local, self._frame_rest)
         if not np.all(np.isfinite(rot)):
             rot = self.tip_rotations(a)
-        return self.tip_displacements(a), rot, vols
+        return self.tip_displacements(a), rot, self._volume_poly.volumes(a)
 
     def positions(self, a: np.ndarray) -> np.ndarray:
         """All nodal positions (n, 3) (the mesh reconstruction, for VTU output), m."""

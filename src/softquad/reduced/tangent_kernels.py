@@ -9,18 +9,10 @@ done in the kernel, element by element (K_e B_e, then the upper triangle of B_e^
 no (s, nd, nd) or (s, nd, r) arrays are formed. `fixed_rotation` keeps the older cheap spine
 tangent (SOFA's R K0 R^T, exact at rest) for comparison.
 
-Pressure part: the cavity potential -sum_c p_c sum_{t in c} xi_t V_t(x(a)) of the sampled walls
-is a cubic polynomial in a for any triangle order (V_t = 1/3 sum_q w x.(x_xi x x_eta) is
-trilinear in the nodal positions, and x is affine in a). So its Hessian is affine in a,
-    H_p(a) = -sum_c p_c (H0_c + T_c a),
-with H0_c (r, r) the Hessian of cavity c's sampled volume at a = 0 and T_c (r, r, r) its
-(constant, symmetric) third derivative, built once (WallPolynomial). Online that is one
-matrix-vector product of r^3 c flops instead of 184 9x9 triangle Hessians and their products.
+The pressure part is softquad.reduced.wall_polynomial.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -168,78 +160,3 @@ def deformation_gradient_rows(rows: np.ndarray, nodes: np.ndarray, grads: np.nda
     Bn = rows.reshape(-1, 3, r)[nodes]  # (m, nn, 3, r)
     D = np.einsum("eqnj,enir->eqjir", grads, Bn)
     return np.ascontiguousarray(D.reshape(-1, r))
-
-
-@dataclass(frozen=True)
-class WallPolynomial:
-    """Sampled cavity volumes as cubic polynomials of a (module doc): per cavity c the Hessian
-    at a = 0, H0 (c, r, r), and the third derivative T (c, r, r, r), stored as (c r r, r)."""
-
-    H0: np.ndarray
-    T: np.ndarray
-
-    @classmethod
-    def build(
-        cls,
-        base: np.ndarray,
-        rows: np.ndarray,
-        tri: np.ndarray,
-        N: np.ndarray,
-        dxi: np.ndarray,
-        deta: np.ndarray,
-        qw: np.ndarray,
-        xi: np.ndarray,
-        cavity: np.ndarray,
-        n_cavities: int,
-    ) -> WallPolynomial:
-        """base (q, 3), rows (3q, r): the sampled nodes; tri (k, nt) local node ids; N, dxi,
-        deta (Q, nt) and qw (Q,) the triangle quadrature; xi (k,) ECSW weights; cavity (k,)."""
-        r = rows.shape[1]
-        B = rows.reshape(-1, 3, r)[tri]  # (k, nt, 3, r)
-        Xn = base[tri]  # (k, nt, 3)
-        # Per triangle and point: columns of det[X, X_xi, X_eta] = X0 + U a etc.
-        U, S, E = (np.einsum("qa,kair->kqir", M, B) for M in (N, dxi, deta))
-        X0, S0, E0 = (np.einsum("qa,kai->kqi", M, Xn) for M in (N, dxi, deta))
-        w = xi[:, None] * qw[None, :] / 3.0  # (k, Q)
-        H0 = np.zeros((n_cavities, r, r))
-        T = np.zeros((n_cavities, r, r, r))
-        for c in range(n_cavities):
-            sel = cavity == c
-            if not np.any(sel):
-                continue
-            u, s, e, x0, s0, e0, wc = U[sel], S[sel], E[sel], X0[sel], S0[sel], E0[sel], w[sel]
-            # d2/da_i da_j det[X, Xs, Xt] at a = 0 = M_ij + M_ji with
-            # M_ij = det[U_i, S_j, Xt0] + det[U_i, Xs0, E_j] + det[X0, S_i, E_j].
-            se0 = np.cross(s, e0[..., None], axis=2)  # S_j x Xt0, (k, Q, 3, r)
-            s0e = np.cross(s0[..., None], e, axis=2)  # Xs0 x E_j
-            ex0 = np.cross(e, x0[..., None], axis=2)  # E_j x X0
-            M = np.einsum("kq,kqai,kqaj->ij", wc, u, se0 + s0e) + np.einsum("kq,kqai,kqaj->ij", wc, s, ex0)
-            H0[c] = M + M.T
-            # Third derivative: D_ijk = sum w U_i . (S_j x E_k), symmetrised over the 6 orders.
-            SxE = np.cross(s[..., :, None], e[..., None, :], axis=2)  # (k, Q, 3, r, r)
-            D = np.einsum("kq,kqai,kqajl->ijl", wc, u, SxE)
-            T[c] = D + D.transpose(0, 2, 1) + D.transpose(1, 0, 2) + D.transpose(1, 2, 0)
-            T[c] += D.transpose(2, 0, 1) + D.transpose(2, 1, 0)
-        return cls(np.ascontiguousarray(H0), np.ascontiguousarray(T.reshape(n_cavities * r * r, r)))
-
-    def stiffness(self, a: np.ndarray, pressures: np.ndarray) -> np.ndarray:
-        """The pressure stiffness -sum_c p_c (H0_c + T_c a) (r, r), N/m in reduced units."""
-        return wall_stiffness(
-            np.ascontiguousarray(a, dtype=float), np.asarray(pressures, dtype=float), self.H0, self.T
-        )
-
-
-@numba.njit(cache=True)
-def wall_stiffness(a, pressures, H0, T):  # pragma: no cover - compiled
-    """-sum_c p_c (H0_c + T_c a) (WallPolynomial: H0 (c, r, r), T (c r r, r))."""
-    c, r = H0.shape[0], H0.shape[1]
-    Ta = np.dot(T, a)  # BLAS gemv, (c r r,)
-    H = np.zeros((r, r))
-    for k in range(c):
-        p = pressures[k]
-        if p == 0.0:
-            continue
-        for i in range(r):
-            for j in range(r):
-                H[i, j] -= p * (H0[k, i, j] + Ta[(k * r + i) * r + j])
-    return H
