@@ -10,9 +10,10 @@ A ReducedModel binds a ReducedModelFile (basis, ECSW weights) to the System it w
              the exact law tangents, reduced in the kernel, and the walls' cubic volume
              polynomials; needed only when the chord iteration refreshes its tangent);
   f_ext    = B (s g - a_frame),  B = V^T M (1 (x) I3)  (r x 3), the body force (loads.py);
-  outputs  = tip displacement rows (3k x r), tip-frame nodes and all wall nodes (NodeGather):
-             tip positions are linear in a; tip frames and cavity volumes use the reconstructed
-             nodes, exactly as the full model computes them from its nodes.
+  outputs  = tip displacement rows (3k x r) and tip-frame nodes (NodeGather): tip positions are
+             linear in a, tip frames use the reconstructed nodes as the full model does; cavity
+             volumes are exact cubic polynomials of a (softquad.reduced.wall_polynomial), equal to
+             the sums over all reconstructed wall triangles (cavity_volumes) to round-off.
 The elastic force is the exact gradient of the weighted energy, so an energy line search and
 the modified-Newton factor of softquad.reduced.newton apply unchanged.
 """
@@ -155,18 +156,9 @@ class ReducedModel:
                 np.ascontiguousarray(rest),
                 SampledSet.build("walls", np.arange(len(ids)), xi, element_dofs(tri), self.rows_loc),
             )
-            self._wall_poly = WallPolynomial.build(
-                self.base_loc,
-                self.rows_loc,
-                tri,
-                walls.N,
-                walls.dxi,
-                walls.deta,
-                walls.w,
-                xi,
-                self._walls[2],
-                self.n_cavities,
-            )
+            quad = (walls.N, walls.dxi, walls.deta, walls.w)
+            poly = (self.base_loc, self.rows_loc, tri, *quad, xi, self._walls[2], self.n_cavities)
+            self._wall_poly = WallPolynomial.build(*poly)
 
     def _fuse_blocks(self) -> None:
         """All sampled elements of one law in one array set (per-element mu, lam; weights
@@ -257,17 +249,9 @@ class ReducedModel:
             self._volume = (g, tri, w, np.asarray(ct.wall_cavity, np.int64))
             # All cavity volumes as cubic polynomials of a (wall_polynomial; weights one): the
             # outputs' volumes without reconstructing every wall node.
+            quad = (w.N, w.dxi, w.deta, w.w)
             self._volume_poly = WallPolynomial.build(
-                g.base,
-                g.rows,
-                tri,
-                w.N,
-                w.dxi,
-                w.deta,
-                w.w,
-                np.ones(len(tri)),
-                self._volume[3],
-                self.n_cavities,
+                g.base, g.rows, tri, *quad, np.ones(len(tri)), self._volume[3], self.n_cavities
             )
 
     # ------------------------------------------------------------------ potential
