@@ -199,3 +199,19 @@ def test_output_volumes_equal_the_triangle_sums(plant, bent):
         _, rot, vols = m.outputs(a)
         np.testing.assert_allclose(vols, m.cavity_volumes(a), rtol=1e-12)
         np.testing.assert_allclose(rot, m.tip_rotations(a), rtol=0, atol=1e-12)
+
+
+def test_pressure_load_is_minus_the_walls_gradient(plant, bent):
+    """pressure_load (the volume polynomials' derivative) equals minus the gradient of the
+    sampled walls' potential, as the wall-force kernel computes it from the triangles."""
+    from softquad.reduced import kernels
+
+    m = plant.model
+    surf, xi, cav, rest, _ = m._walls
+    for a in (np.zeros(m.r), bent):
+        x = m.sampled_positions(a)
+        f = np.zeros_like(x)
+        kernels.wall_forces(x, surf.triangles, surf.N, surf.dxi, surf.deta, surf.w, -P[cav] * xi, rest, f, 1)
+        ref = -(m.rows_loc.T @ f.ravel())
+        np.testing.assert_allclose(m.pressure_load(a, P), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    assert not np.any(m.pressure_load(bent, np.zeros(4)))

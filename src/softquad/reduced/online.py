@@ -194,7 +194,6 @@ class ReducedModel:
             )
 
         self._snh = self._snh_nominal = fuse("snh")
-        self._no_elements = tuple(x[:0] for x in self._snh)
         self._cor = self._cor_nominal = fuse("corotational")
         # dF/da of every sampled integration point in kernel order (Stable Neo-Hookean first) and
         # its transpose: the elastic tangent's Galerkin product is one GEMM (tangent_kernels).
@@ -331,12 +330,9 @@ class ReducedModel:
         """Reduced pressure load (r,) (minus the gradient of the pressure potential), N."""
         if self._walls is None or not np.any(pressures):
             return np.zeros(self.r)
-        # One kernel call: the fused potential of the walls alone (no elements).
-        pot = self.kernel_arguments(pressures)
-        _, g, _ = kernels.fused_potential(  # type: ignore[call-arg]
-            np.asarray(a, dtype=float), pot[0], pot[1], 1, *self._no_elements, *self._no_elements, *pot[12:]
-        )
-        return -g
+        # The derivative of the sampled walls' cubic volume polynomials (wall_polynomial).
+        assert self._wall_poly is not None
+        return self._wall_poly.load(a, pressures)
 
     def external_force(self, acceleration: np.ndarray) -> np.ndarray:
         """Reduced load (r,) of a uniform body acceleration field (m/s^2), e.g. g - a_frame."""

@@ -97,6 +97,12 @@ class WallPolynomial:
             np.ascontiguousarray(a, dtype=float), np.asarray(pressures, dtype=float), self.H0, self.T
         )
 
+    def load(self, a: np.ndarray, pressures: np.ndarray) -> np.ndarray:
+        """The pressure load sum_c p_c dV_c/da (r,) = sum_c p_c (g0_c + H0_c a + T_c[a, a] / 2), N."""
+        return wall_load(
+            np.ascontiguousarray(a, dtype=float), np.asarray(pressures, float), self.g0, self.H0, self.T
+        )
+
     def volumes(self, a: np.ndarray) -> np.ndarray:
         """V_c(a) (c,), m^3 (with weights one: the cavity volumes)."""
         return wall_volumes(np.ascontiguousarray(a, dtype=float), self.v0, self.g0, self.H0, self.T)
@@ -132,4 +138,22 @@ def wall_volumes(a, v0, g0, H0, T):  # pragma: no cover - compiled
                 t += (H0[k, i, j] + Ta[(k * r + i) * r + j] / 3.0) * a[j]
             s += (g0[k, i] + 0.5 * t) * a[i]
         out[k] = v0[k] + s
+    return out
+
+
+@numba.njit(cache=True)
+def wall_load(a, pressures, g0, H0, T):  # pragma: no cover - compiled
+    """sum_c p_c (g0_c + (H0_c + T_c a / 2) a)."""
+    c, r = H0.shape[0], H0.shape[1]
+    Ta = np.dot(T, a)
+    out = np.zeros(r)
+    for k in range(c):
+        p = pressures[k]
+        if p == 0.0:
+            continue
+        for i in range(r):
+            t = g0[k, i]
+            for j in range(r):
+                t += (H0[k, i, j] + 0.5 * Ta[(k * r + i) * r + j]) * a[j]
+            out[i] += p * t
     return out
