@@ -18,7 +18,7 @@ from threadpoolctl import threadpool_limits
 from softquad.arm.scene import build_arm_scene
 from softquad.control.periodic import periodic_pressures
 from softquad.errors import SceneError
-from softquad.model.state import Control
+from softquad.model.state import Control, FrameMotion
 from softquad.plants.rom import DEFAULT_NEWTON, RomArmPlant
 from softquad.reduced.fast_step import compiled_implicit_euler_step
 from softquad.reduced.newton import ReducedExitStatus
@@ -215,3 +215,22 @@ def test_pressure_load_is_minus_the_walls_gradient(plant, bent):
         ref = -(m.rows_loc.T @ f.ravel())
         np.testing.assert_allclose(m.pressure_load(a, P), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
     assert not np.any(m.pressure_load(bent, np.zeros(4)))
+
+
+def test_four_arms_in_one_compiled_call_equal_four_single_arm_steps(rom_dir):
+    """The batched step of four undamped arms (fast_arms) against the arm-by-arm compiled
+    steps, under a hub acceleration that loads each arm differently: the same states and
+    iteration counts."""
+    scene = build_arm_scene(level="tiny", n_arms=4)
+    batched, single = RomArmPlant(scene, rom_dir), RomArmPlant(scene, rom_dir)
+    assert batched.model.rayleigh == (0.0, 0.0)
+    single._solve_arms = lambda p_all, hub, dt: (  # type: ignore[method-assign]
+        single._solve(k, p_all[k], single.model.gravity - single._rotations[k].T @ hub, dt) for k in range(4)
+    )
+    hub = FrameMotion(linear_acceleration=np.array([2.0, -1.0, 3.0]))
+    for plant in (batched, single):
+        for k in range(1, 16):
+            p = np.concatenate([periodic_pressures(k * 0.02 + j * 0.3, 25e3, 35e3, 0.5) for j in range(4)])
+            plant.step(Control(p, frame=hub), 0.02)
+    assert _rel(batched.a, single.a) < 1e-12
+    assert batched.last_report.iterations == single.last_report.iterations

@@ -27,7 +27,7 @@ from softquad.integrators import ExitStatus, StepReport
 from softquad.model.observation import Observation
 from softquad.model.state import State
 from softquad.plants.base import as_control
-from softquad.reduced import fast_step
+from softquad.reduced import fast_arms, fast_step
 from softquad.reduced.dense import _cholesky
 from softquad.reduced.model_file import ReducedModelFile, load_reduced_model
 from softquad.reduced.newton import (
@@ -173,9 +173,7 @@ class RomArmPlant:
         iters = 0
         worst = 0.0
         tol = 0.0
-        for k in range(self.n_arms):
-            acc = self.model.gravity - self._rotations[k].T @ hub
-            a1[k], v1[k], rep = self._solve(k, p_all[k], acc, dt)
+        for k, (a1[k], v1[k], rep) in enumerate(self._solve_arms(p_all, hub, dt)):
             iters += rep.iterations
             worst, tol = max(worst, rep.residual), max(tol, rep.tolerance)
             if not rep.converged:
@@ -196,6 +194,35 @@ class RomArmPlant:
         self.pressures = p_all.ravel().copy()
         self.last_report = StepReport(ExitStatus.CONVERGED, iters, worst, tol, time.perf_counter() - t0)
         return self.observation
+
+    def _solve_arms(self, p_all: np.ndarray, hub: np.ndarray, dt: float):
+        """(a1, v1, report) of every arm in order, up to the first failure: arm by arm, or all
+        in one compiled call (softquad.reduced.fast_arms) for several undamped arms."""
+        model = self.model
+        accs = [model.gravity - self._rotations[k].T @ hub for k in range(self.n_arms)]
+        batched = self.compiled_newton and self.integrator == "implicit_euler" and self.n_arms > 1
+        if not (batched and model.rayleigh == (0.0, 0.0)):
+            for k in range(self.n_arms):
+                yield self._solve(k, p_all[k], accs[k], dt)
+            return
+        f = np.array([model.external_force(acc) for acc in accs])
+        scales = [
+            float(np.linalg.norm(f[k]) + np.linalg.norm(model.pressure_load(self.a[k], p_all[k])))
+            + float(np.linalg.norm(model.reduced_mass @ self.v[k])) / dt
+            for k in range(self.n_arms)
+        ]
+        yield from fast_arms.compiled_implicit_euler_steps(
+            model,
+            self.a,
+            self.v,
+            dt,
+            p_all,
+            f,
+            np.array(scales),
+            self.newton,
+            self._caches,
+            self._length_scale,
+        )
 
     def _solve(self, k: int, pressures: np.ndarray, acceleration: np.ndarray, dt: float):
         model = self.model

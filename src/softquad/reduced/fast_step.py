@@ -288,9 +288,33 @@ def compiled_implicit_euler_step(
     p = np.asarray(pressures, dtype=float)
     pot = model.kernel_arguments(p)
     with_pressure = model._wall_poly is not None and bool(np.any(p))
-    H0, T = (model._wall_poly.H0, model._wall_poly.T) if model._wall_poly is not None else _NO_POLY
+    H0, T = (model._wall_poly.H0, model._wall_poly.T) if model._wall_poly is not None else NO_POLY
     key = ("implicit_euler", dt)
     cached = cache.get(key) if (cache is not None and opt.reuse_tangent) else None
+    Fm, FL, FQ, Flam, Fmod = cache_arrays(cached, r)
+    out = step(
+        a_pred, a0, Mh, Ch, has_damping, A_const, np.asarray(f_ext, dtype=float), *pot,
+        *model._tangent_rows, not model.exact_spine_tangent, H0, T, p, with_pressure,
+        float(force_scale), *options_tuple(opt, length_scale), cached is not None, Fm, FL, FQ, Flam, Fmod,
+    )  # fmt: skip
+    a1, status, why, it, res, tol, E, n_tan, n_mod, n_ls, hist, put = out
+    rep = make_report(status, why, it, res, tol, E, n_tan, n_mod, n_ls, hist, opt)
+    if put and cache is not None:
+        cache.put(make_factor(Fm, FL, FQ, Flam, bool(Fmod[0]), opt), key)
+    rep.wall_s = time.perf_counter() - t0
+    return a1, (a1 - a0) / dt, rep
+
+
+def options_tuple(opt: ReducedNewtonOptions, length_scale: float) -> tuple:
+    """The option arguments of `step` after force_scale, in order."""
+    return (
+        opt.rtol, opt.atol, opt.xtol, float(length_scale), opt.max_iterations, opt.max_line_search,
+        opt.armijo, opt.contraction, opt.eigenvalue_floor, opt.reuse_tangent, opt.bfgs_update,
+    )  # fmt: skip
+
+
+def cache_arrays(cached: DenseSpdFactor | None, r: int):
+    """(Fm, FL, FQ, Flam, Fmod) of `step` from a cached factor (zeros if None)."""
     Fm, FL, FQ = np.zeros((r, r)), np.zeros((r, r)), np.zeros((r, r))
     Flam = np.ones(r)
     Fmod = np.zeros(1, dtype=np.bool_)
@@ -298,19 +322,24 @@ def compiled_implicit_euler_step(
         Fm[:] = cached.matrix
         Fmod[0] = cached.modified
         if cached.modified:
+            assert cached._Q is not None and cached._lam is not None
             FQ[:], Flam[:] = cached._Q, cached._lam
         else:
             FL[:] = cached._L
-    out = step(
-        a_pred, a0, Mh, Ch, has_damping, A_const, np.asarray(f_ext, dtype=float), *pot,
-        *model._tangent_rows, not model.exact_spine_tangent, H0, T, p, with_pressure,
-        float(force_scale), opt.rtol, opt.atol, opt.xtol, float(length_scale), opt.max_iterations,
-        opt.max_line_search, opt.armijo, opt.contraction, opt.eigenvalue_floor, opt.reuse_tangent,
-        opt.bfgs_update, cached is not None, Fm, FL, FQ, Flam, Fmod,
-    )  # fmt: skip
-    a1, status, why, it, res, tol, E, n_tan, n_mod, n_ls, hist, put = out
+    return Fm, FL, FQ, Flam, Fmod
+
+
+def make_factor(Fm, FL, FQ, Flam, modified: bool, opt: ReducedNewtonOptions) -> DenseSpdFactor:
+    """A DenseSpdFactor from `step`'s factor arrays (no refactoring: the same numbers)."""
+    f = DenseSpdFactor.__new__(DenseSpdFactor)
+    f.n, f.matrix, f.eigenvalue_floor, f.modified = len(Fm), Fm, opt.eigenvalue_floor, modified
+    f._L, f._Q, f._lam = (None, FQ, Flam) if modified else (FL, None, None)
+    return f
+
+
+def make_report(status, why, it, res, tol, E, n_tan, n_mod, n_ls, hist, opt) -> ReducedReport:
     rep = ReducedReport(
-        status=ReducedExitStatus[STATUS_NAMES[status]],
+        status=ReducedExitStatus[STATUS_NAMES[int(status)]],
         iterations=int(it),
         residual=float(res),
         tolerance=float(tol),
@@ -320,18 +349,11 @@ def compiled_implicit_euler_step(
         line_search_evals=int(n_ls),
         history=[float(h) for h in hist],
     )
-    rep.message = _message(why, rep, opt)
-    if put and cache is not None:
-        f = DenseSpdFactor.__new__(DenseSpdFactor)
-        f.n, f.matrix, f.eigenvalue_floor = r, Fm, opt.eigenvalue_floor
-        f.modified = bool(Fmod[0])
-        f._L, f._Q, f._lam = (None, FQ, Flam) if f.modified else (FL, None, None)
-        cache.put(f, key)
-    rep.wall_s = time.perf_counter() - t0
-    return a1, (a1 - a0) / dt, rep
+    rep.message = _message(int(why), rep, opt)
+    return rep
 
 
-_NO_POLY = (np.zeros((1, 0, 0)), np.zeros((0, 0)))
+NO_POLY = (np.zeros((1, 0, 0)), np.zeros((0, 0)))
 
 
 def _message(why: int, rep, opt) -> str:
