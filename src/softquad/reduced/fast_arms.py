@@ -101,7 +101,7 @@ def compiled_implicit_euler_steps(
     cached = [c.get(key) if opt.reuse_tangent else None for c in caches]
     arrays = [cache_arrays(c, r) for c in cached]
     FM, FL, FQ, FLAM, FMOD = (np.ascontiguousarray([a[i] for a in arrays]) for i in range(5))
-    A1, ints, floats, hist, done = step_arms(
+    A1, ints, floats, hist, done = step_arms(  # type: ignore[call-arg]
         A_pred, A0, Mh, np.zeros((r, r)), Mh, np.ascontiguousarray(f_ext, dtype=float),
         *pot[:-2], tri_scale, pot[-1], *model._tangent_rows, not model.exact_spine_tangent, H0, T, P, with_p,
         np.asarray(force_scales, dtype=float), *options_tuple(opt, length_scale),
@@ -110,7 +110,8 @@ def compiled_implicit_euler_steps(
     out = []
     for k in range(done):
         st, why, it, n_tan, n_mod, n_ls, put, nh = ints[k]
-        rep = make_report(st, why, it, *floats[k], n_tan, n_mod, n_ls, hist[k, :nh], opt)
+        res, tol, E = floats[k]
+        rep = make_report(st, why, it, res, tol, E, n_tan, n_mod, n_ls, hist[k, :nh], opt)
         if put:
             caches[k].put(make_factor(FM[k], FL[k], FQ[k], FLAM[k], bool(FMOD[k, 0]), opt), key)
         rep.wall_s = time.perf_counter() - t0

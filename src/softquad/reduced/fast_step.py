@@ -283,7 +283,7 @@ def compiled_implicit_euler_step(
     M = model.reduced_mass
     Mh = M / dt**2
     has_damping = damping is not None
-    Ch = damping / dt if has_damping else np.zeros((r, r))
+    Ch = np.asarray(damping, dtype=float) / dt if damping is not None else np.zeros((r, r))
     A_const = Mh + Ch if has_damping else Mh
     p = np.asarray(pressures, dtype=float)
     pot = model.kernel_arguments(p)
@@ -292,7 +292,7 @@ def compiled_implicit_euler_step(
     key = ("implicit_euler", dt)
     cached = cache.get(key) if (cache is not None and opt.reuse_tangent) else None
     Fm, FL, FQ, Flam, Fmod = cache_arrays(cached, r)
-    out = step(
+    out = step(  # type: ignore[call-arg]
         a_pred, a0, Mh, Ch, has_damping, A_const, np.asarray(f_ext, dtype=float), *pot,
         *model._tangent_rows, not model.exact_spine_tangent, H0, T, p, with_pressure,
         float(force_scale), *options_tuple(opt, length_scale), cached is not None, Fm, FL, FQ, Flam, Fmod,
