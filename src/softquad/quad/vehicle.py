@@ -57,6 +57,7 @@ from softquad.quad.dynamics import (
     rotor_wrench,
     state_derivative,
 )
+from softquad.quad.hover_trim import TrimResult, solve_hover_trim
 from softquad.quad.mass import MassProperties, box, combine
 from softquad.quad.params import VehicleParams
 from softquad.quad.rotation import cross, quat_from_rotvec, quat_to_rotmat
@@ -107,6 +108,7 @@ class Quadrotor:
         self.root_force = np.zeros(3)  # last arm root wrench on the hub (hub frame, about its origin)
         self.root_torque = np.zeros(3)
         self._settled: tuple | None = None  # (key, saved arm state, root wrench) of the last settle
+        self.last_trim: TrimResult | None = None  # the soft arms' last hover trim (hover_speeds)
         if hasattr(self.arms, "couple_to_hub"):
             self.arms.couple_to_hub(self.rigid)  # the hub's DOFs implicit in the arms' step
         self.state = self.hover_state(np.zeros(3), pressures=pressures)
@@ -196,23 +198,35 @@ class Quadrotor:
         return np.sqrt(np.clip(thrusts, 0.0, None) / self.params.rotor.thrust_coefficient)
 
     def hover_speeds(self, pressures: np.ndarray | None = None, tol: float = 1e-10) -> np.ndarray:
-        """Rotor speeds (rad/s) of the hover trim. Soft arms: fixed point of "allocate for the
-        deformed poses, settle the arms under those thrusts" (leaves the arms settled there)."""
+        """Rotor speeds (rad/s) of the hover trim. Soft arms: the thrusts whose wrench, for the
+        poses of the arms deformed by them, is the weight with zero moment, by Newton's method
+        on the thrusts (softquad.quad.hover_trim; leaves the arms settled there)."""
         speeds = self._allocate_hover()
         if not self.soft:
             return speeds
-        for _ in range(20):
-            self.settle(
-                HubState(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), speeds), pressures
-            )
-            new = self._allocate_hover()
-            done = np.abs(new - speeds).max() <= tol * np.abs(new).max()
-            speeds = new
-            if done:
-                break
-        else:
-            raise SceneError("hover trim: the rotor speeds did not settle in 20 iterations")
-        return speeds
+        k_T = self.params.rotor.thrust_coefficient
+        kappa = self.params.rotor.torque_to_thrust_m
+        weight = np.array([self.total_mass * self.params.gravity_m_s2, 0.0, 0.0, 0.0])
+        level = np.array([1.0, 0, 0, 0])
+
+        def settle(thrusts: np.ndarray) -> np.ndarray:
+            w = np.sqrt(thrusts / k_T)
+            self.settle(HubState(np.zeros(3), level, np.zeros(3), np.zeros(3), w), pressures, held=True)
+            A = allocation_matrix(self.rotor_positions(), self.rotor_axes(), self.spin, kappa)
+            return A @ thrusts - weight
+
+        def save():
+            return self.arms.save_state(), self.root_force, self.root_torque, self._settled
+
+        def restore(saved) -> None:
+            self.arms.restore_state(saved[0])
+            self.root_force, self.root_torque, self._settled = saved[1:]
+            self._model = None
+
+        lever = float(np.linalg.norm(self.nominal_rotor_positions(), axis=1).mean())
+        trim = solve_hover_trim(settle, save, restore, k_T * speeds**2, lever, tol)
+        self.last_trim = trim
+        return np.sqrt(trim.thrusts / k_T)
 
     def hover_state(
         self, position: np.ndarray, yaw: float = 0.0, pressures: np.ndarray | None = None
@@ -231,19 +245,21 @@ class Quadrotor:
             self.settle(state, pressures)
         return self.state
 
-    def settle(self, state: HubState, pressures: np.ndarray | None = None) -> None:
+    def settle(self, state: HubState, pressures: np.ndarray | None = None, held: bool = False) -> None:
         """Soft arms in static equilibrium for `state`: its rotor loads, gravity R^T g, its angular
-        velocity, and the acceleration of the whole vehicle as one rigid body (arm_frame_motion)."""
+        velocity, and the acceleration of the whole vehicle as one rigid body (arm_frame_motion).
+        held: the hub held at rest instead (gravity only), as in the hover trim, where the loads
+        must be a function of the thrusts alone; at the trim both are the same loads."""
         p = np.zeros((self.arms.n_arms, 4)) if pressures is None else np.asarray(pressures, float)
         R = quat_to_rotmat(state.quaternion)
         thrusts, torques = self.rotor_loads(state)
         g_hub = R.T @ self.gravity
-        key = tuple(np.round(np.concatenate([g_hub, state.angular_velocity, thrusts, p.ravel()]), 12))
+        key = (held, *np.round(np.concatenate([g_hub, state.angular_velocity, thrusts, p.ravel()]), 12))
         if self._settled is not None and self._settled[0] == key and hasattr(self.arms, "restore_state"):
             self.arms.restore_state(self._settled[1])
             self.root_force, self.root_torque = self._settled[2]
             return
-        motion = self.arm_frame_motion(state)
+        motion = HubMotion(gravity=g_hub) if held else self.arm_frame_motion(state)
         result = self.arms.settle(motion, thrusts, torques, p)
         self.root_force, self.root_torque = result.root_force_n, result.root_torque_nm
         if hasattr(self.arms, "save_state"):
