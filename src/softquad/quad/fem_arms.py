@@ -50,6 +50,7 @@ from typing import cast
 
 import numpy as np
 
+from softquad.arm.materials import ArmMaterials
 from softquad.arm.scene import ArmScene, build_arm_scene
 from softquad.errors import ConvergenceError, SceneError
 from softquad.integrators import ImplicitEuler, Static, StepReport
@@ -123,7 +124,10 @@ class FemArms:
         rayleigh_mass: float = 0.0,
         rayleigh_stiffness: float = 0.0,
         solver: str = "chord",
+        materials: ArmMaterials | None = None,
     ):
+        """`materials` overrides the vehicle's arm material preset (same densities expected: the
+        vehicle's mass budget uses the preset's)."""
         layout, rotor = params.arms, params.rotor
         if layout.count != 4:
             raise SceneError(f"FEM arms: the PMSQ scene has 4 arms, the vehicle {layout.count}")
@@ -136,7 +140,7 @@ class FemArms:
         self.scene: ArmScene = build_arm_scene(
             geometry,
             level,
-            layout.materials,
+            layout.materials if materials is None else materials,
             n_arms=4,
             order=order,
             frame_radius_m=layout.frame_radius_m,

@@ -25,13 +25,15 @@ static solve goes through the arms' own `settle` (its load ramp from the last lo
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from softquad.errors import SceneError
+from softquad.quad.allocation import allocation_matrix
+from softquad.quad.dynamics import HubState
 
-__all__ = ["TrimResult", "solve_hover_trim"]
+__all__ = ["HoverTrimProblem", "TrimResult", "difference_jacobian", "fixed_point_gain", "solve_hover_trim"]
 
 
 class TrimResult:
@@ -44,46 +46,78 @@ class TrimResult:
         self.iterations = iterations
 
 
+class HoverTrimProblem:
+    """r(T) of a Quadrotor with soft arms, level and at rest, the hub held (module docstring).
+
+    The arms settle with the hub held at rest under gravity (Quadrotor.settle(held=True)), so
+    that r depends on T alone; at the trim the whole vehicle's rigid-body acceleration is
+    zero, so these are also the loads of the free hover."""
+
+    def __init__(self, quad: Any, pressures: np.ndarray | None = None):
+        self.quad = quad
+        self.pressures = pressures
+        rotor = quad.params.rotor
+        self.thrust_coefficient = rotor.thrust_coefficient
+        self.kappa = rotor.torque_to_thrust_m
+        self.weight = np.array([quad.total_mass * quad.params.gravity_m_s2, 0.0, 0.0, 0.0])
+        #: m, scales the moment rows (N m) into newtons for the residual norm
+        self.lever_m = float(np.linalg.norm(quad.nominal_rotor_positions(), axis=1).mean())
+        self.settles = 0  # static solves so far (calls of residual)
+
+    def speeds(self, thrusts: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.asarray(thrusts, float) / self.thrust_coefficient)
+
+    def allocation(self) -> np.ndarray:
+        """A (4, n) for the arms' current shape (rows f, Mx, My, Mz per newton of thrust)."""
+        q = self.quad
+        return allocation_matrix(q.rotor_positions(), q.rotor_axes(), q.spin, self.kappa)
+
+    def residual(self, thrusts: np.ndarray) -> np.ndarray:
+        """Settle the arms under `thrusts` (N); r = A(x) T - [m g, 0, 0, 0] for the settled shape."""
+        level = np.array([1.0, 0.0, 0.0, 0.0])
+        state = HubState(np.zeros(3), level, np.zeros(3), np.zeros(3), self.speeds(thrusts))
+        self.quad.settle(state, self.pressures, held=True)
+        self.settles += 1
+        return self.allocation() @ thrusts - self.weight
+
+    def save(self) -> tuple:
+        q = self.quad
+        return q.arms.save_state(), q.root_force, q.root_torque, q._settled
+
+    def restore(self, saved: tuple) -> None:
+        q = self.quad
+        q.arms.restore_state(saved[0])
+        q.root_force, q.root_torque, q._settled = saved[1:]
+        q._model = None
+
+
 def solve_hover_trim(
-    settle: Callable[[np.ndarray], np.ndarray],
-    save: Callable[[], object],
-    restore: Callable[[object], None],
+    problem: HoverTrimProblem,
     thrusts: np.ndarray,
-    lever_m: float,
     tol: float = 1e-10,
     max_iterations: int = 20,
     fd_step: float = 1e-4,
 ) -> TrimResult:
-    """Thrusts T (N) with r(T) = 0, from the guess `thrusts` (module docstring).
+    """Thrusts T (N) with r(T) = 0, by Newton from the guess `thrusts` (module docstring).
 
-    settle(T): settles the arms under the thrusts T and returns r(T) for the settled shape;
-    save() / restore(s): the arms' state (the Jacobian's difference solves restart from the
-    settled shape). lever_m scales the moment rows (N m / m) into newtons for the residual
-    norm. Converged when the Newton update changes every thrust by at most 2 tol max(T), i.e.
-    every rotor speed by tol relative (T ~ Omega^2); the arms are left settled at the returned
+    Converged when the Newton update changes every thrust by at most 2 tol max(T), i.e. every
+    rotor speed by tol relative (T ~ Omega^2); the arms are left settled at the returned
     thrusts. Raises SceneError naming the residual if it does not converge."""
-    scale = np.array([1.0, 1.0 / lever_m, 1.0 / lever_m, 1.0 / lever_m])
+    scale = np.array([1.0, 1.0 / problem.lever_m, 1.0 / problem.lever_m, 1.0 / problem.lever_m])
     T = np.asarray(thrusts, dtype=float).copy()
-    r = settle(T)
-    settles = 1
+    r = problem.residual(T)
     J: np.ndarray | None = None
     for it in range(max_iterations):
         if J is None:
-            J, settles = _difference_jacobian(settle, save, restore, T, r, fd_step), settles + len(T)
+            J = difference_jacobian(problem, T, r, fd_step)
         dT = -np.linalg.solve(J, r)
         if np.abs(dT).max() <= 2.0 * tol * np.abs(T).max():
-            return TrimResult(T, r, settles, it)
-        T_new = T + dT
-        if np.any(T_new <= 0):
-            raise SceneError(
-                f"hover trim: Newton asks for a non-positive thrust {T_new.round(4).tolist()} N; the arms "
-                "are too soft to hover with these rotors (check the materials and the mass)"
-            )
-        r_new = settle(T_new)
-        settles += 1
-        if np.linalg.norm(scale * r_new) > 0.5 * np.linalg.norm(scale * r):
+            return TrimResult(T, r, problem.settles, it)
+        fine = np.abs(dT).max() <= _FINE * np.abs(T).max()
+        T_new, r_new = _damped_step(problem, T, dT, r, scale, fine)
+        if np.linalg.norm(scale * r_new) > 0.5 * np.linalg.norm(scale * r) and not fine:
             J = None  # poor progress: a fresh difference Jacobian at the new point
-        else:  # Broyden's "good" update: J dT = r_new - r afterwards
+        elif not fine:  # Broyden's "good" update: J dT = r_new - r afterwards
             J = J + np.outer(r_new - r - J @ dT, dT) / float(dT @ dT)
         T, r = T_new, r_new
     raise SceneError(
@@ -92,14 +126,51 @@ def solve_hover_trim(
     )
 
 
-def _difference_jacobian(settle, save, restore, T, r, step) -> np.ndarray:
-    """J = dr/dT by forward differences, each solve started from the settled shape at T."""
-    base = save()
+#: A Newton update below this fraction of the thrust is near the resolution of r: the static
+#: solves stop at |g| <= 1e-7 of their force scale, so r carries noise of about that relative
+#: size. Such a step is taken in full, and it updates no Jacobian (a secant that short would
+#: difference the noise).
+_FINE = 1e-6
+
+
+def _damped_step(problem, T, dT, r, scale, fine: bool) -> tuple[np.ndarray, np.ndarray]:
+    """T + a dT and its residual, a = 1, 1/2, ... until every thrust is positive and the scaled
+    residual does not grow (a guard for a Jacobian taken far from the trim)."""
+    a = 1.0
+    for _ in range(8):
+        T_new = T + a * dT
+        if np.all(T_new > 0):
+            r_new = problem.residual(T_new)
+            if fine or np.linalg.norm(scale * r_new) <= np.linalg.norm(scale * r):
+                return T_new, r_new
+        a *= 0.5
+    raise SceneError(
+        f"hover trim: no Newton step from thrusts {T.round(6).tolist()} N reduces the residual "
+        f"{r.tolist()} N / N m; the arms may be too soft to hover with these rotors"
+    )
+
+
+def difference_jacobian(
+    problem: HoverTrimProblem, T: np.ndarray, r: np.ndarray, step: float = 1e-4
+) -> np.ndarray:
+    """J = dr/dT (4, n) by forward differences of relative size `step`, each solve started from
+    the settled shape at T, which is restored afterwards; r = r(T), the arms settled there."""
+    base = problem.save()
     J = np.empty((len(r), len(T)))
     for i in range(len(T)):
         h = step * T[i]
         Ti = T.copy()
         Ti[i] += h
-        J[:, i] = (settle(Ti) - r) / h
-        restore(base)
+        J[:, i] = (problem.residual(Ti) - r) / h
+        problem.restore(base)
     return J
+
+
+def fixed_point_gain(problem: HoverTrimProblem, T: np.ndarray, step: float = 1e-4) -> np.ndarray:
+    """Eigenvalues of I - A^-1 J at T: the error of the fixed point T <- A(x(T))^-1 w is multiplied
+    by this matrix per iteration, so that iteration diverges where one exceeds 1 in modulus.
+    Leaves the arms settled at T."""
+    r = problem.residual(T)
+    A = problem.allocation()
+    J = difference_jacobian(problem, T, r, step)
+    return np.linalg.eigvals(np.eye(len(T)) - np.linalg.solve(A, J))

@@ -57,7 +57,7 @@ from softquad.quad.dynamics import (
     rotor_wrench,
     state_derivative,
 )
-from softquad.quad.hover_trim import TrimResult, solve_hover_trim
+from softquad.quad.hover_trim import HoverTrimProblem, TrimResult, solve_hover_trim
 from softquad.quad.mass import MassProperties, box, combine
 from softquad.quad.params import VehicleParams
 from softquad.quad.rotation import cross, quat_from_rotvec, quat_to_rotmat
@@ -204,29 +204,10 @@ class Quadrotor:
         speeds = self._allocate_hover()
         if not self.soft:
             return speeds
-        k_T = self.params.rotor.thrust_coefficient
-        kappa = self.params.rotor.torque_to_thrust_m
-        weight = np.array([self.total_mass * self.params.gravity_m_s2, 0.0, 0.0, 0.0])
-        level = np.array([1.0, 0, 0, 0])
-
-        def settle(thrusts: np.ndarray) -> np.ndarray:
-            w = np.sqrt(thrusts / k_T)
-            self.settle(HubState(np.zeros(3), level, np.zeros(3), np.zeros(3), w), pressures, held=True)
-            A = allocation_matrix(self.rotor_positions(), self.rotor_axes(), self.spin, kappa)
-            return A @ thrusts - weight
-
-        def save():
-            return self.arms.save_state(), self.root_force, self.root_torque, self._settled
-
-        def restore(saved) -> None:
-            self.arms.restore_state(saved[0])
-            self.root_force, self.root_torque, self._settled = saved[1:]
-            self._model = None
-
-        lever = float(np.linalg.norm(self.nominal_rotor_positions(), axis=1).mean())
-        trim = solve_hover_trim(settle, save, restore, k_T * speeds**2, lever, tol)
+        problem = HoverTrimProblem(self, pressures)
+        trim = solve_hover_trim(problem, problem.thrust_coefficient * speeds**2, tol)
         self.last_trim = trim
-        return np.sqrt(trim.thrusts / k_T)
+        return problem.speeds(trim.thrusts)
 
     def hover_state(
         self, position: np.ndarray, yaw: float = 0.0, pressures: np.ndarray | None = None
