@@ -101,8 +101,9 @@ def solve_hover_trim(
     """Thrusts T (N) with r(T) = 0, by Newton from the guess `thrusts` (module docstring).
 
     Converged when the Newton update changes every thrust by at most 2 tol max(T), i.e. every
-    rotor speed by tol relative (T ~ Omega^2); the arms are left settled at the returned
-    thrusts. Raises SceneError naming the residual if it does not converge."""
+    rotor speed by tol relative (T ~ Omega^2), or when an update below _FINE of the thrust no
+    longer reduces r (the resolution of the static solves); the arms are left settled at the
+    returned thrusts. Raises SceneError naming the residual if it does not converge."""
     scale = np.array([1.0, 1.0 / problem.lever_m, 1.0 / problem.lever_m, 1.0 / problem.lever_m])
     T = np.asarray(thrusts, dtype=float).copy()
     r = problem.residual(T)
@@ -114,7 +115,13 @@ def solve_hover_trim(
         if np.abs(dT).max() <= 2.0 * tol * np.abs(T).max():
             return TrimResult(T, r, problem.settles, it)
         fine = np.abs(dT).max() <= _FINE * np.abs(T).max()
+        before = problem.save() if fine else None
         T_new, r_new = _damped_step(problem, T, dT, r, scale, fine)
+        if before is not None and np.linalg.norm(scale * r_new) >= np.linalg.norm(scale * r):
+            # A step this short that does not reduce r: r is at the resolution of the static
+            # solves (see _FINE), and T is as good as they can tell.
+            problem.restore(before)
+            return TrimResult(T, r, problem.settles, it)
         if np.linalg.norm(scale * r_new) > 0.5 * np.linalg.norm(scale * r) and not fine:
             J = None  # poor progress: a fresh difference Jacobian at the new point
         elif not fine:  # Broyden's "good" update: J dT = r_new - r afterwards
