@@ -107,6 +107,8 @@ def solve_hover_trim(
     scale = np.array([1.0, 1.0 / problem.lever_m, 1.0 / problem.lever_m, 1.0 / problem.lever_m])
     T = np.asarray(thrusts, dtype=float).copy()
     r = problem.residual(T)
+    if not np.any(r):  # e.g. no gravity: no thrust, and nothing to solve
+        return TrimResult(T, r, problem.settles, 0)
     J: np.ndarray | None = None
     for it in range(max_iterations):
         if J is None:
@@ -165,7 +167,7 @@ def difference_jacobian(
     base = problem.save()
     J = np.empty((len(r), len(T)))
     for i in range(len(T)):
-        h = step * T[i]
+        h = step * max(abs(T[i]), float(np.abs(T).mean()))
         Ti = T.copy()
         Ti[i] += h
         J[:, i] = (problem.residual(Ti) - r) / h

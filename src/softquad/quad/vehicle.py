@@ -207,7 +207,14 @@ class Quadrotor:
         problem = HoverTrimProblem(self, pressures)
         trim = solve_hover_trim(problem, problem.thrust_coefficient * speeds**2, tol)
         self.last_trim = trim
-        return problem.speeds(trim.thrusts)
+        speeds = problem.speeds(trim.thrusts)
+        if self._settled is not None:
+            # At the trim the free vehicle does not accelerate, so the held hub's loads are the free
+            # hover's: a settle of the free hover at these speeds is this shape.
+            p = np.zeros((self.arms.n_arms, 4)) if pressures is None else np.asarray(pressures, float)
+            hover = HubState(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), speeds)
+            self._settled = (self._settle_key(hover, p, False), *self._settled[1:])
+        return speeds
 
     def hover_state(
         self, position: np.ndarray, yaw: float = 0.0, pressures: np.ndarray | None = None
@@ -232,10 +239,9 @@ class Quadrotor:
         held: the hub held at rest instead (gravity only), as in the hover trim, where the loads
         must be a function of the thrusts alone; at the trim both are the same loads."""
         p = np.zeros((self.arms.n_arms, 4)) if pressures is None else np.asarray(pressures, float)
-        R = quat_to_rotmat(state.quaternion)
         thrusts, torques = self.rotor_loads(state)
-        g_hub = R.T @ self.gravity
-        key = (held, *np.round(np.concatenate([g_hub, state.angular_velocity, thrusts, p.ravel()]), 12))
+        g_hub = quat_to_rotmat(state.quaternion).T @ self.gravity
+        key = self._settle_key(state, p, held)
         if self._settled is not None and self._settled[0] == key and hasattr(self.arms, "restore_state"):
             self.arms.restore_state(self._settled[1])
             self.root_force, self.root_torque = self._settled[2]
@@ -246,6 +252,15 @@ class Quadrotor:
         if hasattr(self.arms, "save_state"):
             self._settled = (key, self.arms.save_state(), (self.root_force, self.root_torque))
         self._model = None
+
+    def _settle_key(self, state: HubState, pressures: np.ndarray, held: bool) -> tuple:
+        """What a settled shape depends on: gravity in the hub frame, w, thrusts, pressures."""
+        g_hub = quat_to_rotmat(state.quaternion).T @ self.gravity
+        thrusts = self.rotor_loads(state)[0]
+        return (
+            held,
+            *np.round(np.concatenate([g_hub, state.angular_velocity, thrusts, pressures.ravel()]), 12),
+        )
 
     def rotor_thrusts(self, state: HubState | None = None) -> np.ndarray:
         s = self.state if state is None else state
