@@ -12,10 +12,13 @@ converges only while the arms' shape change barely alters the wrench (A^-1 J nea
 coarse arm mesh the yaw row breaks that. A thrust difference between the two spin pairs
 changes their drag torques, which bend and twist the arms; the thrust axes then lean
 tangentially, and the lean's yaw moment T r beta (r = 0.135 m) outweighs the drag torques'
-own (k_Q / k_T = 13 mm lever). Measured on the coarse mesh, the pair difference grew by 3.5x
-to 12x per iteration (0.011, 0.13, 0.48, 1.45, 5.3 N) until a static solve under 8 N on one
-pair inverted an element. The tiny mesh is about 9x stiffer, the lean is second order in the
-compliance, and there the fixed point contracts.
+own (k_Q / k_T = 13 mm lever). At the coarse trim the eigenvalues of I - A^-1 J are 2.54
+(eigenvector (1, -1, 1, -1) / 2, the pair difference), 0.23, 0.16 and 0.16: once the arms
+have settled, a pair difference makes -1.54 times the yaw moment A predicts. The fixed point
+diverged: the pair difference went 0.011, 0.13, 0.48, 1.45, 5.3 N over the iterations, until
+a static solve under 8 N on one pair inverted an element. On the tiny mesh the largest
+eigenvalue is 0.01; with its moduli divided by 9, which bends it as far as the coarse mesh,
+it is 0.31. So the effect depends on how the mesh twists, not only on how far it bends.
 
 So the trim solves r(T) = 0 by Newton's method. The first Jacobian is by forward differences,
 one static solve per rotor from the settled shape; later ones are Broyden updates. The
