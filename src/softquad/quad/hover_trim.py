@@ -83,14 +83,19 @@ class HoverTrimProblem:
         self.settles += 1
         return self.allocation() @ thrusts - self.weight
 
-    def save(self) -> tuple:
+    def save(self, thrusts: np.ndarray) -> tuple:
+        """The arms settled at `thrusts` (the current shape), to come back to with restore."""
         q = self.quad
-        return q.arms.save_state(), q.root_force, q.root_torque, q._settled
+        arms = q.arms.save_state() if hasattr(q.arms, "save_state") else None
+        return arms, q.root_force, q.root_torque, q._settled, np.array(thrusts, dtype=float)
 
     def restore(self, saved: tuple) -> None:
         q = self.quad
+        if saved[0] is None:  # an ArmSet without save_state: settle again at those thrusts
+            self.residual(saved[4])
+            return
         q.arms.restore_state(saved[0])
-        q.root_force, q.root_torque, q._settled = saved[1:]
+        q.root_force, q.root_torque, q._settled = saved[1:4]
         q._model = None
 
 
@@ -120,7 +125,7 @@ def solve_hover_trim(
         if np.abs(dT).max() <= 2.0 * tol * np.abs(T).max():
             return TrimResult(T, r, problem.settles, it)
         fine = np.abs(dT).max() <= _FINE * np.abs(T).max()
-        before = problem.save() if fine else None
+        before = problem.save(T) if fine else None
         T_new, r_new = _damped_step(problem, T, dT, r, scale, fine)
         if before is not None and np.linalg.norm(scale * r_new) >= np.linalg.norm(scale * r):
             # A step this short that does not reduce r: r is at the resolution of the static
@@ -167,7 +172,7 @@ def difference_jacobian(
 ) -> np.ndarray:
     """J = dr/dT (4, n) by forward differences of relative size `step`, each solve started from
     the settled shape at T, which is restored afterwards; r = r(T), the arms settled there."""
-    base = problem.save()
+    base = problem.save(T)
     J = np.empty((len(r), len(T)))
     for i in range(len(T)):
         h = step * max(abs(T[i]), float(np.abs(T).mean()))
