@@ -57,6 +57,7 @@ from softquad.quad.dynamics import (
     rotor_wrench,
     state_derivative,
 )
+from softquad.quad.hover_trim import HoverTrimProblem, TrimResult, solve_hover_trim
 from softquad.quad.mass import MassProperties, box, combine
 from softquad.quad.params import VehicleParams
 from softquad.quad.rotation import cross, quat_from_rotvec, quat_to_rotmat
@@ -107,6 +108,7 @@ class Quadrotor:
         self.root_force = np.zeros(3)  # last arm root wrench on the hub (hub frame, about its origin)
         self.root_torque = np.zeros(3)
         self._settled: tuple | None = None  # (key, saved arm state, root wrench) of the last settle
+        self.last_trim: TrimResult | None = None  # the soft arms' last hover trim (hover_speeds)
         if hasattr(self.arms, "couple_to_hub"):
             self.arms.couple_to_hub(self.rigid)  # the hub's DOFs implicit in the arms' step
         self.state = self.hover_state(np.zeros(3), pressures=pressures)
@@ -196,22 +198,22 @@ class Quadrotor:
         return np.sqrt(np.clip(thrusts, 0.0, None) / self.params.rotor.thrust_coefficient)
 
     def hover_speeds(self, pressures: np.ndarray | None = None, tol: float = 1e-10) -> np.ndarray:
-        """Rotor speeds (rad/s) of the hover trim. Soft arms: fixed point of "allocate for the
-        deformed poses, settle the arms under those thrusts" (leaves the arms settled there)."""
+        """Rotor speeds (rad/s) of the hover trim. Soft arms: the thrusts whose wrench, for the
+        poses of the arms deformed by them, is the weight with zero moment, by Newton's method
+        on the thrusts (softquad.quad.hover_trim; leaves the arms settled there)."""
         speeds = self._allocate_hover()
         if not self.soft:
             return speeds
-        for _ in range(20):
-            self.settle(
-                HubState(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), speeds), pressures
-            )
-            new = self._allocate_hover()
-            done = np.abs(new - speeds).max() <= tol * np.abs(new).max()
-            speeds = new
-            if done:
-                break
-        else:
-            raise SceneError("hover trim: the rotor speeds did not settle in 20 iterations")
+        problem = HoverTrimProblem(self, pressures)
+        trim = solve_hover_trim(problem, problem.thrust_coefficient * speeds**2, tol)
+        self.last_trim = trim
+        speeds = problem.speeds(trim.thrusts)
+        if self._settled is not None:
+            # At the trim the free vehicle does not accelerate, so the held hub's loads are the free
+            # hover's: a settle of the free hover at these speeds is this shape.
+            p = np.zeros((self.arms.n_arms, 4)) if pressures is None else np.asarray(pressures, float)
+            hover = HubState(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), speeds)
+            self._settled = (self._settle_key(hover, p, False), *self._settled[1:])
         return speeds
 
     def hover_state(
@@ -231,24 +233,34 @@ class Quadrotor:
             self.settle(state, pressures)
         return self.state
 
-    def settle(self, state: HubState, pressures: np.ndarray | None = None) -> None:
+    def settle(self, state: HubState, pressures: np.ndarray | None = None, held: bool = False) -> None:
         """Soft arms in static equilibrium for `state`: its rotor loads, gravity R^T g, its angular
-        velocity, and the acceleration of the whole vehicle as one rigid body (arm_frame_motion)."""
+        velocity, and the acceleration of the whole vehicle as one rigid body (arm_frame_motion).
+        held: the hub held at rest instead (gravity only), as in the hover trim, where the loads
+        must be a function of the thrusts alone; at the trim both are the same loads."""
         p = np.zeros((self.arms.n_arms, 4)) if pressures is None else np.asarray(pressures, float)
-        R = quat_to_rotmat(state.quaternion)
         thrusts, torques = self.rotor_loads(state)
-        g_hub = R.T @ self.gravity
-        key = tuple(np.round(np.concatenate([g_hub, state.angular_velocity, thrusts, p.ravel()]), 12))
+        g_hub = quat_to_rotmat(state.quaternion).T @ self.gravity
+        key = self._settle_key(state, p, held)
         if self._settled is not None and self._settled[0] == key and hasattr(self.arms, "restore_state"):
             self.arms.restore_state(self._settled[1])
             self.root_force, self.root_torque = self._settled[2]
             return
-        motion = self.arm_frame_motion(state)
+        motion = HubMotion(gravity=g_hub) if held else self.arm_frame_motion(state)
         result = self.arms.settle(motion, thrusts, torques, p)
         self.root_force, self.root_torque = result.root_force_n, result.root_torque_nm
         if hasattr(self.arms, "save_state"):
             self._settled = (key, self.arms.save_state(), (self.root_force, self.root_torque))
         self._model = None
+
+    def _settle_key(self, state: HubState, pressures: np.ndarray, held: bool) -> tuple:
+        """What a settled shape depends on: gravity in the hub frame, w, thrusts, pressures."""
+        g_hub = quat_to_rotmat(state.quaternion).T @ self.gravity
+        thrusts = self.rotor_loads(state)[0]
+        return (
+            held,
+            *np.round(np.concatenate([g_hub, state.angular_velocity, thrusts, pressures.ravel()]), 12),
+        )
 
     def rotor_thrusts(self, state: HubState | None = None) -> np.ndarray:
         s = self.state if state is None else state
