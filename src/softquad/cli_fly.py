@@ -38,8 +38,8 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--level",
         default="tiny",
-        help="arm mesh level for fem / quasi-static / rom (tiny; coarse does not pass the hover "
-        "trim yet, docs/flight.md)",
+        help="arm mesh level for fem / quasi-static / rom (tiny; coarse trims, but its flights "
+        "diverge in yaw: docs/flight.md)",
     )
     p.add_argument(
         "--arm-rate",
