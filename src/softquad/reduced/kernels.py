@@ -326,34 +326,9 @@ def fused_potential(
 
 
 @numba.njit(cache=True)
-def observe(
-    a,
-    wall_base,
-    wall_rows,
-    tri,
-    N,
-    dxi,
-    deta,
-    qw,
-    cavity,
-    n_cavities,
-    frame_base,
-    frame_rows,
-    frame_local,
-    frame_rest,
-):  # pragma: no cover - compiled
-    """Cavity volumes from the reconstructed wall nodes, and the tip-frame rotations: the best
-    fit (Kabsch) rotation of each tip patch from the SVD of its cross-covariance
-    H = sum (x_i - c)(X_i - C)^T, as softquad.system.probes computes it."""
-    qw3 = wall_rows.shape[0]
-    xw = wall_base + np.dot(wall_rows, a).reshape(qw3 // 3, 3)
-    vols = triangle_volumes(xw, tri, N, dxi, deta, qw, cavity, n_cavities)
-    return vols, tip_frames(a, frame_base, frame_rows, frame_local, frame_rest)
-
-
-@numba.njit(cache=True)
 def tip_frames(a, frame_base, frame_rows, frame_local, frame_rest):  # pragma: no cover - compiled
-    """The tip-frame rotations (k, 3, 3) of observe."""
+    """The tip-frame rotations (k, 3, 3): the best-fit (Kabsch) rotation of each tip patch from the SVD
+    of its cross-covariance H = sum (x_i - c)(X_i - C)^T, as softquad.system.probes computes it."""
     qf3 = frame_rows.shape[0]
     xf = frame_base + np.dot(frame_rows, a).reshape(qf3 // 3, 3)
     k, pp = frame_local.shape

@@ -280,8 +280,8 @@ class ReducedModel:
         return E, (g if order >= 1 else None), H
 
     def tangent(self, a: np.ndarray, pressures: np.ndarray) -> np.ndarray:
-        """Hyper-reduced Newton matrix (r, r): elastic tangents (kernels.fused_tangent) plus the
-        exact pressure stiffness."""
+        """Hyper-reduced Newton matrix (r, r): elastic tangents (tangent_kernels.elastic_tangent)
+        plus the exact pressure stiffness."""
         H_el, H_p = self.tangent_parts(a, pressures)
         return H_el if H_p is None else H_el + H_p
 
