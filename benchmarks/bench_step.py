@@ -2,18 +2,25 @@
 
     python benchmarks/bench_step.py                 # coarse and paper arm, PARDISO and SciPy
     python benchmarks/bench_step.py --case paper --solver scipy
+    python benchmarks/bench_step.py --case paper --policy direct   # one factorisation per iteration
+    python benchmarks/bench_step.py --case coarse --order 2 --policy default
 
 Each case runs in its own process (clean peak memory). The scenario is the periodic
 experiment's: the arm in equilibrium under gravity with 20 kPa in cavities 2 and 4, then steps of
 dt = 0.01 s while that pressure rises by 1 kPa per step (a quasi-static load change, as in
 the paper's experiments). Reported: ms per step, Newton iterations per step, the split into
-assembly / factorisation / solve, and the peak resident memory of the process.
+assembly / factorisation / solve, the process CPU time per step (the machine is shared: CPU
+time is less inflated by other load than wall time), the factorisations per step and the
+chord and PCG iterations of the Newton factor policy (--policy, see POLICIES and
+softquad.solvers.newton), and the peak resident memory of the process.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import platform
 import resource
 import subprocess
@@ -21,9 +28,21 @@ import sys
 import time
 
 CASES = {"coarse": "coarse", "paper": "paper"}
+#: Newton factor policies (NewtonOptions fields); "default" is NewtonOptions() as it stands.
+POLICIES = {
+    "default": {},
+    "direct": {"reuse_factor": False, "krylov": False},  # a factorisation every iteration
+    "chord": {"reuse_factor": True, "krylov": False},
+    "krylov": {"reuse_factor": False, "krylov": True},
+    "across": {"reuse_across_solves": True},  # the held factor also lives from step to step
+}
 
 
-def run_case(level: str, solver: str, steps: int) -> dict:
+def run_case(
+    level: str, solver: str, steps: int, policy: str = "default", order: int = 1, save: str | None = None
+) -> dict:
+    import dataclasses
+
     import numpy as np
 
     from softquad.experiments.arm_plant import build_arm_plant
@@ -31,8 +50,9 @@ def run_case(level: str, solver: str, steps: int) -> dict:
     from softquad.model.state import Control
 
     t0 = time.perf_counter()
-    plant = build_arm_plant(ExperimentConfig(level=level, linear_solver=solver))
+    plant = build_arm_plant(ExperimentConfig(level=level, linear_solver=solver, order=order))
     setup = time.perf_counter() - t0
+    plant.integrator.newton = dataclasses.replace(plant.integrator.newton, **POLICIES[policy])
     p = np.array([0.0, 20e3, 0.0, 20e3])
     plant.reset(plant.equilibrium(p, load_steps=2))
     # Warm-up step (numba compilation, PARDISO analysis), not timed.
@@ -40,12 +60,26 @@ def run_case(level: str, solver: str, steps: int) -> dict:
     rows = []
     for k in range(steps):
         pk = p + (k + 2) * np.array([0, 1e3, 0, 1e3])
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         plant.step(Control(pk), 0.01)
         st = plant.last_report
-        rows.append((time.perf_counter() - t, st.iterations, st.assembly_s, st.factor_s, st.solve_s))
+        rows.append(
+            (
+                time.perf_counter() - t,
+                st.iterations,
+                st.assembly_s,
+                st.factor_s,
+                st.solve_s,
+                time.process_time() - cpu,
+                st.factorizations,
+                st.reused,
+                st.krylov_iterations,
+            )
+        )
     a = np.array(rows)
     c = plant.scene.meshes.counts
+    if save:
+        np.save(save, plant.state.positions)
 
     return {
         "level": level,
@@ -60,8 +94,17 @@ def run_case(level: str, solver: str, steps: int) -> dict:
         "assembly_ms_per_step": 1e3 * a[:, 2].mean(),
         "factor_ms_per_step": 1e3 * a[:, 3].mean(),
         "solve_ms_per_step": 1e3 * a[:, 4].mean(),
+        "cpu_ms_per_step": 1e3 * a[:, 5].mean(),
+        "cpu_ms_per_step_min": 1e3 * a[:, 5].min(),
+        "factorizations_per_step": a[:, 6].mean(),
+        "chord_iterations_per_step": a[:, 7].mean(),
+        "pcg_iterations_per_step": a[:, 8].mean(),
+        "policy": policy,
+        "order": order,
+        "load_average": os.getloadavg()[0],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "steps": steps,
+        "final_positions_sha256": hashlib.sha256(plant.state.positions.tobytes()).hexdigest()[:16],
     }
 
 
@@ -70,9 +113,13 @@ def main() -> None:
     ap.add_argument("--case", choices=list(CASES), default=None)
     ap.add_argument("--solver", default=None, help="pardiso | scipy")
     ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--policy", choices=list(POLICIES), default="default", help="Newton factor policy")
+    ap.add_argument("--order", type=int, choices=(1, 2), default=1, help="tet4 (1) or tet10 (2)")
+    ap.add_argument("--save", default=None, help="with --case: write the final positions (.npy)")
     args = ap.parse_args()
     if args.case:
-        print(json.dumps(run_case(CASES[args.case], args.solver, args.steps)))
+        r = run_case(CASES[args.case], args.solver, args.steps, args.policy, args.order, args.save)
+        print(json.dumps(r))
         return
     print(
         f"# {platform.machine()} {platform.processor()}, Python {platform.python_version()}, "
@@ -80,13 +127,14 @@ def main() -> None:
     )
     print(
         "| arm mesh | tets | unknowns | solver | ms/step | Newton it/step | ms/iteration | "
-        "assembly ms | factor ms | solve ms | peak RSS MB |"
+        "assembly ms | factor ms | solve ms | peak RSS MB | CPU ms/step | factorisations/step |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for case in CASES:
         for solver in ("pardiso", "scipy"):
+            cmd = [sys.executable, __file__, "--case", case, "--solver", solver, "--steps", str(args.steps)]
             out = subprocess.run(
-                [sys.executable, __file__, "--case", case, "--solver", solver, "--steps", str(args.steps)],
+                [*cmd, "--policy", args.policy, "--order", str(args.order)],
                 capture_output=True,
                 text=True,
                 check=True,
@@ -97,7 +145,7 @@ def main() -> None:
                 f"{r['ms_per_step']:.0f} | {r['newton_iterations_per_step']:.1f} | "
                 f"{r['ms_per_iteration']:.0f} | {r['assembly_ms_per_step']:.0f} | "
                 f"{r['factor_ms_per_step']:.0f} | {r['solve_ms_per_step']:.0f} | "
-                f"{r['peak_rss_mb']:.0f} |",
+                f"{r['peak_rss_mb']:.0f} | {r['cpu_ms_per_step']:.0f} | {r['factorizations_per_step']:.1f} |",
                 flush=True,
             )
 

@@ -42,6 +42,9 @@ class StepReport:
     message: str = ""
     factorizations: int = 0
     load_steps: tuple[NewtonResult, ...] = field(default=(), repr=False)
+    reused: int = 0  # chord iterations (a solve with an earlier factorisation, no Hessian)
+    krylov_steps: int = 0  # Newton steps solved by PCG preconditioned with an earlier factor
+    krylov_iterations: int = 0  # their PCG iterations
 
     @property
     def ok(self) -> bool:
@@ -64,6 +67,9 @@ class StepReport:
             r.solve_s,
             r.message,
             r.factorizations,
+            reused=r.reused,
+            krylov_steps=r.krylov_steps,
+            krylov_iterations=r.krylov_iterations,
         )
 
 
@@ -150,6 +156,7 @@ class NewtonIntegrator:
             conservative=conservative,
             nonconservative_gradient=nonconservative_gradient if nonconservative else None,
             factor_key=factor_key,
+            matrix=system.assembler.csr,
         )
 
 

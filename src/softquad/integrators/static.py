@@ -95,6 +95,9 @@ def _combined(results: list[NewtonResult], wall_s: float) -> StepReport:
         last.message,
         sum(r.factorizations for r in results),
         tuple(results),
+        sum(r.reused for r in results),
+        sum(r.krylov_steps for r in results),
+        sum(r.krylov_iterations for r in results),
     )
 
 

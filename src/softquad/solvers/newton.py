@@ -22,6 +22,26 @@ step is not a descent direction of Psi (a large skew part), it falls back to the
 phi = |g|^2 / 2, for which the Newton step always is (d phi / d alpha = -2 phi). The residual
 merit alone stalls on bending problems: a linearised rotation stretches the elements, so |g|
 grows a hundredfold along a Newton step whose energy barely changes.
+
+Fewer factorisations (issue 11). A factorisation costs as much as the rest of an iteration
+together (paper arm, one core: 310 ms, against 22 ms per solve and 55 / 143 ms per gradient /
+Hessian evaluation), so each iteration picks the cheapest step that still contracts:
+  chord:  d = -P^-1 g with the held factorisation P (no Hessian assembled), while each chord
+          step divides |g| by at least 1/contraction;
+  PCG:    once a chord step contracts less, the Newton step of the current tangent H by
+          conjugate gradients preconditioned with P (solvers.krylov; SPD case only), to
+          |H d + g| <= max(krylov_rtol |g|, tol / 10), a Newton step in all but round-off;
+  factor: H itself is factored (and becomes the held P) when PCG needs more than
+          krylov_maxiter iterations, meets non-positive curvature, or is unavailable.
+Every policy keeps the convergence test, so the converged states agree to the tolerance. By
+default the held factor lives for one solve: the first iteration of a time step factors, so a
+step is a function of its inputs only (resumed runs repeat uninterrupted ones bit for bit).
+reuse_across_solves also keeps it from step to step (one fewer factorisation per step; results
+then depend on the history at the tolerance level). With the follower load's unsymmetric
+Jacobian there is no PCG: chord steps and refactorisation.
+The trial point of the full step alpha = 1 is evaluated with its gradient at once, so an
+accepted full step costs one evaluation (the same values as an energy and then a gradient
+evaluation, bit for bit).
 """
 
 from __future__ import annotations
@@ -32,6 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from softquad.solvers.krylov import krylov_direction
 from softquad.solvers.linear import NotPositiveDefinite
 from softquad.solvers.status import ExitStatus
 
@@ -48,11 +69,17 @@ class NewtonOptions:
     armijo: float = 1e-4
     min_iterations: int = 0
     hessian: str = "exact"  # first Newton matrix tried; see HESSIAN_MODES
-    # Factor reuse (chord iterations): keep the last factorisation, also across steps, while
-    # each iteration reduces |g| by at least `contraction`; refactor when it does not. The
-    # convergence test is unchanged, so converged states agree to the tolerance.
-    reuse_factor: bool = False
-    contraction: float = 0.25
+    # The factor policy (module docstring "Fewer factorisations"). The convergence test is
+    # the same for every policy, so converged states agree to the tolerance.
+    reuse_factor: bool = True  # chord iterations with the held factor while |g| contracts well
+    contraction: float = 0.25  # ... i.e. while an iteration divides |g| by at least 1/contraction
+    krylov: bool = True  # else PCG on the current tangent, preconditioned by the held factor
+    krylov_rtol: float = 1e-4  # PCG stops at |H d + g| <= max(krylov_rtol |g|, tol / 10)
+    krylov_maxiter: int = 8  # ... or factors H when PCG needs more iterations than this
+    # Start from the factor an earlier solve with the same factor_key left (across time
+    # steps). Opt-in: a step then depends on the previous step's factor, so a resumed run
+    # agrees with an uninterrupted one to the tolerance only, not to the bit.
+    reuse_across_solves: bool = False
 
 
 @dataclass
@@ -67,7 +94,9 @@ class NewtonResult:
     solve_s: float = 0.0
     line_search_evals: int = 0
     factorizations: int = 0
-    reused: int = 0  # iterations that reused an earlier factorisation
+    reused: int = 0  # chord iterations: a solve with an earlier factorisation, no Hessian
+    krylov_steps: int = 0  # Newton steps solved by PCG with an earlier factorisation
+    krylov_iterations: int = 0  # PCG iterations of those (one solve and one mat-vec each)
     fallbacks: dict = field(default_factory=dict)  # Hessian mode -> times it was needed
     history: list = field(default_factory=list)
     message: str = ""
@@ -134,6 +163,7 @@ def minimize(
     conservative: bool = True,
     nonconservative_gradient: Callable[[np.ndarray], np.ndarray] | None = None,
     factor_key: object = None,
+    matrix: Callable[[np.ndarray], object] | None = None,
 ) -> NewtonResult:
     """Minimise (or, with non-conservative terms, solve g = 0 for) the objective from u0.
 
@@ -141,7 +171,8 @@ def minimize(
     nonconservative_gradient(u) (the reduced gradient of the non-conservative terms alone) to
     freeze their loads (see the module docstring).
     factor_key: what the Newton matrix depends on besides u (e.g. the integrator and dt); with
-    options.reuse_factor a factorisation the solver holds for the same key is reused."""
+    options.reuse_across_solves a factorisation the solver holds for the same key is reused.
+    matrix: Hessian values -> a sparse matrix (for the PCG mat-vecs of options.krylov)."""
     opt = options or NewtonOptions()
     first_mode = opt.hessian
     if first_mode not in HESSIAN_MODES:
@@ -169,11 +200,17 @@ def minimize(
         )
     tol = max(opt.rtol * max(force_scale, float(np.linalg.norm(g))), opt.atol)
     res.tolerance = tol
-    reuse = (
-        opt.reuse_factor
+    # held: the solver holds a factorisation of an earlier Newton matrix of this problem.
+    held = (
+        opt.reuse_across_solves
         and factor_key is not None
         and getattr(linear_solver, "factor_key", None) == factor_key
     )
+    use_krylov = opt.krylov and matrix is not None and getattr(linear_solver, "spd", True)
+    # chord_ok: the held factor still serves as a chord matrix. True after each fresh
+    # factorisation, False once a chord step contracts |g| by less than opt.contraction. A
+    # factor left by an earlier solve starts as a PCG preconditioner where PCG is available.
+    chord_ok = opt.reuse_factor and not use_krylov
     for it in range(opt.max_iterations + 1):
         gnorm = float(np.linalg.norm(g))
         res.history.append(gnorm)
@@ -191,7 +228,8 @@ def minimize(
         if it == opt.max_iterations:
             break
         d = None
-        if reuse:
+        chord = held and chord_ok
+        if chord:
             t2 = time.perf_counter()
             d = -linear_solver.solve(g)
             res.solve_s += time.perf_counter() - t2
@@ -199,18 +237,33 @@ def minimize(
             if np.all(np.isfinite(d)) and (slope < 0 or not getattr(linear_solver, "spd", True)):
                 res.reused += 1
             else:
-                d = None
+                d, chord, chord_ok = None, False, False
         if d is None:
             try:
                 t1 = time.perf_counter()
                 H = objective(u, 2, first_mode)[2]
                 res.assembly_s += time.perf_counter() - t1
-                d, slope = _newton_direction(objective, u, g, H, first_mode, linear_solver, res)
+                if held and use_krylov:
+                    t2 = time.perf_counter()
+                    d, slope, k = krylov_direction(
+                        matrix(H),
+                        g,
+                        linear_solver,
+                        max(opt.krylov_rtol * gnorm, 0.1 * tol),
+                        opt.krylov_maxiter,
+                    )
+                    res.solve_s += time.perf_counter() - t2
+                    res.krylov_iterations += k
+                    res.krylov_steps += d is not None
+                if d is None:
+                    d, slope = _newton_direction(objective, u, g, H, first_mode, linear_solver, res)
+                    held = d is not None
+                    chord_ok = opt.reuse_factor
+                    linear_solver.factor_key = factor_key if held else None
             except Exception as exc:
                 if not _is_numerical(exc):
                     raise
                 return _fail(res, u, ExitStatus.NON_FINITE, _error_text(context, exc, it), diagnose)
-            linear_solver.factor_key = factor_key if d is not None else None
         if d is None:
             return _fail(
                 res,
@@ -224,7 +277,9 @@ def minimize(
         frozen = None
         if not conservative and nonconservative_gradient is not None:
             frozen = float(nonconservative_gradient(u) @ d)
-        alpha, found = _line_search(objective, u, d, E, g, slope, first_mode, opt, conservative, res, frozen)
+        alpha, found, accepted = _line_search(
+            objective, u, d, E, g, slope, first_mode, opt, conservative, res, frozen
+        )
         if not found:
             res.assembly_s += time.perf_counter() - t3
             # No decrease found; accept when already at the round-off level of the energy.
@@ -242,14 +297,18 @@ def minimize(
                 diagnose,
             )
         u = u + alpha * d
-        try:
-            E, g, _ = objective(u, 1, first_mode)
-        except Exception as exc:
-            if not _is_numerical(exc):
-                raise
-            return _fail(res, u, ExitStatus.NON_FINITE, _error_text(context, exc, it + 1), diagnose)
+        if accepted is not None:  # the line search evaluated energy and gradient there
+            E, g = accepted
+        else:
+            try:
+                E, g, _ = objective(u, 1, first_mode)
+            except Exception as exc:
+                if not _is_numerical(exc):
+                    raise
+                return _fail(res, u, ExitStatus.NON_FINITE, _error_text(context, exc, it + 1), diagnose)
         res.assembly_s += time.perf_counter() - t3
-        reuse = opt.reuse_factor and float(np.linalg.norm(g)) <= opt.contraction * gnorm
+        if chord and not float(np.linalg.norm(g)) <= opt.contraction * gnorm:
+            chord_ok = False  # a poor chord matrix here: PCG with it, or a fresh factorisation
         if alpha * float(np.abs(d).max(initial=0.0)) <= opt.xtol * length_scale:
             # The update is at the round-off level of the coordinates: the residual cannot
             # be reduced further in floating point.
@@ -277,7 +336,12 @@ def _line_search(
     objective, u, d, E, g, slope, mode, opt: NewtonOptions, conservative: bool, res, frozen=None
 ):
     """Armijo backtracking: on the energy (conservative), on the energy with the follower loads
-    frozen (frozen = g_nc(u) . d, when that is a descent direction), or on phi = |g|^2 / 2."""
+    frozen (frozen = g_nc(u) . d, when that is a descent direction), or on phi = |g|^2 / 2.
+
+    Returns (alpha, found, accepted): accepted = (energy, gradient) at u + alpha d when the
+    accepting evaluation computed both. The full step alpha = 1, which Newton takes almost
+    always, is evaluated with its gradient at once (one evaluation instead of an energy and then
+    a gradient evaluation); shorter trials evaluate the energy alone."""
     alpha = 1.0
     phi0 = 0.5 * float(g @ g)
     energy = conservative or (frozen is not None and slope < 0)
@@ -286,39 +350,42 @@ def _line_search(
         # A trial point that cannot be evaluated (LAPACK fails on an overflowing F) is outside
         # the admissible set, like one with infinite energy: backtrack from it.
         if energy:
-            E_new = _trial(objective, u + alpha * d, 0, mode, 0)
-            E_new += 0.0 if frozen is None else alpha * frozen
+            full = alpha == 1.0
+            E_trial, g_new = _trial(objective, u + alpha * d, 1 if full else 0, mode)
+            E_new = E_trial + (0.0 if frozen is None else alpha * frozen)
             res.line_search_evals += 1
             if np.isfinite(E_new) and E_new <= E + opt.armijo * alpha * slope:
-                return alpha, True
+                return alpha, True, (E_trial, g_new) if full else None
             # Near the minimum the expected decrease alpha |slope| falls below the round-off of
             # the energy itself and Armijo cannot be decided: accept the step if the residual
             # falls instead (else it would backtrack ~30 times and stop on the 1e3 tol rule).
             if np.isfinite(E_new) and abs(alpha * slope) <= _ENERGY_ROUNDOFF * max(abs(E), abs(E_new)):
-                g_new = objective(u + alpha * d, 1, mode)[1]
-                res.line_search_evals += 1
+                if g_new is None:
+                    g_new = objective(u + alpha * d, 1, mode)[1]
+                    res.line_search_evals += 1
                 if np.all(np.isfinite(g_new)) and float(np.linalg.norm(g_new)) < gnorm:
-                    return alpha, True
+                    return alpha, True, None
         else:
-            g_new = _trial(objective, u + alpha * d, 1, mode, 1)
+            E_new, g_new = _trial(objective, u + alpha * d, 1, mode)
             res.line_search_evals += 1
             phi = 0.5 * float(g_new @ g_new) if np.all(np.isfinite(g_new)) else np.inf
             # For the exact Newton step d phi / d alpha = -2 phi at alpha = 0.
             if np.isfinite(phi) and phi <= (1.0 - 2.0 * opt.armijo * alpha) * phi0:
-                return alpha, True
+                return alpha, True, (E_new, g_new)
         alpha *= 0.5
-    return alpha, False
+    return alpha, False, None
 
 
-def _trial(objective, u, order: int, mode: str, which: int):
-    """objective(u, order, mode)[which], or inf (an energy) / a NaN vector (a gradient) where
-    the evaluation raises a numerical error."""
+def _trial(objective, u, order: int, mode: str) -> tuple[float, np.ndarray | None]:
+    """(energy, gradient or None for order 0) of objective(u, order, mode), or (inf, a NaN
+    vector) where the evaluation raises a numerical error."""
     try:
-        return objective(u, order, mode)[which]
+        E, g, _ = objective(u, order, mode)
     except Exception as exc:
         if not _is_numerical(exc):
             raise
-        return np.inf if which == 0 else np.full(u.shape, np.nan)
+        return np.inf, np.full(u.shape, np.nan)
+    return E, (g if order >= 1 else None)
 
 
 def _error_text(context: str, exc: BaseException, it: int) -> str:
