@@ -198,3 +198,35 @@ def test_full_newton_steps_keep_the_old_iteration_count(block_system):
     assert all(r.reused == 0 and r.krylov_steps == 0 for r in reps)
     _, reps = run(block_system, dataclasses.replace(DIRECT, reuse_across_solves=True), steps=3)
     assert all(r.factorizations == r.iterations for r in reps)
+
+
+def test_follower_load_uses_chord_steps_but_no_pcg():
+    """With a follower thrust the Newton matrix is unsymmetric (general LU): no PCG, chord steps
+    and refactorisation only, and the same converged state as one factorisation per iteration."""
+    from conftest import beam_mesh, clamped_beam_model
+    from test_follower_load import tip_follower
+
+    from softquad.integrators import Static
+
+    length, side, young = 0.2, 0.01, 1.0e6
+    mesh = beam_mesh(length, side, side, (10, 1, 1), 2)
+    system = System(
+        clamped_beam_model(mesh, StableNeoHookean.from_youngs(young, 0.0), 1000.0),
+        extra_terms=[tip_follower(mesh)],
+    )
+    thrust = 1.0 * young * (side**4 / 12.0) / length**2  # alpha = P L^2 / (E I) = 1
+    out = {}
+    for name, opt in {"direct": DIRECT, "default": DEFAULT}.items():
+        state, reps = system.rest_state(), []
+        for k in range(1, 5):
+            state, rep = Static(newton=opt).step(system, state, Control(rotor_thrusts=[thrust * k / 4]), 0.0)
+            rep.raise_for_status()
+            reps.append(rep)
+        out[name] = (state.positions - mesh.points, reps)
+    u_ref, reps_ref = out["direct"]
+    u, reps = out["default"]
+    assert np.abs(u_ref).max() > 0.05 * length  # a large deflection
+    assert np.abs(u - u_ref).max() <= 1e-6 * np.abs(u_ref).max()
+    assert all(r.krylov_steps == 0 for r in reps)
+    assert sum(r.reused for r in reps) > 0
+    assert sum(r.factorizations for r in reps) < sum(r.factorizations for r in reps_ref)
