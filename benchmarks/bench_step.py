@@ -104,6 +104,7 @@ def run_case(
         "load_average": os.getloadavg()[0],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "steps": steps,
+        "max_displacement_m": float(np.abs(plant.state.positions - plant.system.rest_positions).max()),
         "final_positions_sha256": hashlib.sha256(plant.state.positions.tobytes()).hexdigest()[:16],
     }
 

@@ -52,41 +52,71 @@ class CavitySurface:
     def gradient(self, x: np.ndarray) -> np.ndarray:
         """dV/dx per triangle node: (k, nt, 3)."""
         xt = x[self.triangles]
-        X = np.einsum("qa,kai->kqi", self.N, xt)
-        Xs = np.einsum("qa,kai->kqi", self.dxi, xt)
-        Xt = np.einsum("qa,kai->kqi", self.deta, xt)
-        c0 = np.cross(Xs, Xt)
-        c1 = np.cross(Xt, X)
-        c2 = np.cross(X, Xs)
-        g = (
-            np.einsum("q,qa,kqi->kai", self.w, self.N, c0)
-            + np.einsum("q,qa,kqi->kai", self.w, self.dxi, c1)
-            + np.einsum("q,qa,kqi->kai", self.w, self.deta, c2)
-        )
-        return g / 3.0
+        return _tri3_gradient(xt) if xt.shape[1] == 3 else quadrature_gradient(self, xt)
 
     def hessian(self, x: np.ndarray) -> np.ndarray:
         """d2V/dx2 per triangle: (k, 3 nt, 3 nt) (symmetric)."""
         xt = x[self.triangles]
-        k, nt, _ = xt.shape
-        X = np.einsum("qa,kai->kqi", self.N, xt)
-        Xs = np.einsum("qa,kai->kqi", self.dxi, xt)
-        Xt = np.einsum("qa,kai->kqi", self.deta, xt)
-        N, A, B, w = self.N, self.dxi, self.deta, self.w
-        # Second derivative of the triple product x . (x_xi x x_eta):
-        #   H_ab = 1/3 sum_q w [v_ab]x,  v_ab = (N_a B_b - B_a N_b) x_xi + (A_a N_b - N_a A_b) x_eta
-        #                                      + (B_a A_b - A_a B_b) x
-        # (antisymmetric coefficients, so H_ab^T = H_ba and H is symmetric).
-        c1 = w[:, None, None] * (N[:, :, None] * B[:, None, :] - B[:, :, None] * N[:, None, :])
-        c2 = w[:, None, None] * (A[:, :, None] * N[:, None, :] - N[:, :, None] * A[:, None, :])
-        c3 = w[:, None, None] * (B[:, :, None] * A[:, None, :] - A[:, :, None] * B[:, None, :])
-        v = (
-            np.einsum("qab,kqi->kabi", c1, Xs)
-            + np.einsum("qab,kqi->kabi", c2, Xt)
-            + np.einsum("qab,kqi->kabi", c3, X)
-        )
-        H = np.transpose(_skew(v), (0, 1, 3, 2, 4))  # (k, a, i, b, j)
-        return H.reshape(k, 3 * nt, 3 * nt) / 3.0
+        return _tri3_hessian(xt) if xt.shape[1] == 3 else quadrature_hessian(self, xt)
+
+
+def quadrature_gradient(s: CavitySurface, xt: np.ndarray) -> np.ndarray:
+    """dV/dx per triangle node (k, nt, 3) by the surface's quadrature rule, for the
+    triangles' node positions xt (k, nt, 3)."""
+    X = np.einsum("qa,kai->kqi", s.N, xt)
+    Xs = np.einsum("qa,kai->kqi", s.dxi, xt)
+    Xt = np.einsum("qa,kai->kqi", s.deta, xt)
+    c0 = np.cross(Xs, Xt)
+    c1 = np.cross(Xt, X)
+    c2 = np.cross(X, Xs)
+    g = (
+        np.einsum("q,qa,kqi->kai", s.w, s.N, c0)
+        + np.einsum("q,qa,kqi->kai", s.w, s.dxi, c1)
+        + np.einsum("q,qa,kqi->kai", s.w, s.deta, c2)
+    )
+    return g / 3.0
+
+
+def quadrature_hessian(s: CavitySurface, xt: np.ndarray) -> np.ndarray:
+    """d2V/dx2 per triangle (k, 3 nt, 3 nt) by the surface's quadrature rule."""
+    k, nt, _ = xt.shape
+    X = np.einsum("qa,kai->kqi", s.N, xt)
+    Xs = np.einsum("qa,kai->kqi", s.dxi, xt)
+    Xt = np.einsum("qa,kai->kqi", s.deta, xt)
+    N, A, B, w = s.N, s.dxi, s.deta, s.w
+    # Second derivative of the triple product x . (x_xi x x_eta):
+    #   H_ab = 1/3 sum_q w [v_ab]x,  v_ab = (N_a B_b - B_a N_b) x_xi + (A_a N_b - N_a A_b) x_eta
+    #                                      + (B_a A_b - A_a B_b) x
+    # (antisymmetric coefficients, so H_ab^T = H_ba and H is symmetric).
+    c1 = w[:, None, None] * (N[:, :, None] * B[:, None, :] - B[:, :, None] * N[:, None, :])
+    c2 = w[:, None, None] * (A[:, :, None] * N[:, None, :] - N[:, :, None] * A[:, None, :])
+    c3 = w[:, None, None] * (B[:, :, None] * A[:, None, :] - A[:, :, None] * B[:, None, :])
+    v = (
+        np.einsum("qab,kqi->kabi", c1, Xs)
+        + np.einsum("qab,kqi->kabi", c2, Xt)
+        + np.einsum("qab,kqi->kabi", c3, X)
+    )
+    H = np.transpose(_skew(v), (0, 1, 3, 2, 4))  # (k, a, i, b, j)
+    return H.reshape(k, 3 * nt, 3 * nt) / 3.0
+
+
+# Linear triangles in closed form (what the degree-1 rule integrates exactly, without the
+# einsums: the cavity term was ~10 % of a paper-arm Newton evaluation):
+#   V = 1/6 a . (b x c);  dV/da = (b x c)/6, dV/db = (c x a)/6, dV/dc = (a x b)/6;
+#   d2V/da db = -[c]x / 6, d2V/da dc = [b]x / 6, d2V/db dc = -[a]x / 6 (H_ba = H_ab^T).
+def _tri3_gradient(xt: np.ndarray) -> np.ndarray:
+    a, b, c = xt[:, 0], xt[:, 1], xt[:, 2]
+    return np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=1) / 6.0
+
+
+def _tri3_hessian(xt: np.ndarray) -> np.ndarray:
+    k = xt.shape[0]
+    sa, sb, sc = (_skew(xt[:, i] / 6.0) for i in range(3))
+    H = np.zeros((k, 3, 3, 3, 3))  # (k, node a, component i, node b, component j)
+    H[:, 0, :, 1, :], H[:, 0, :, 2, :] = -sc, sb
+    H[:, 1, :, 0, :], H[:, 1, :, 2, :] = sc, -sa
+    H[:, 2, :, 0, :], H[:, 2, :, 1, :] = -sb, sa
+    return H.reshape(k, 9, 9)
 
 
 def triangle_volumes(x: np.ndarray, s: CavitySurface) -> np.ndarray:
