@@ -26,6 +26,7 @@ import resource
 import subprocess
 import sys
 import time
+from typing import Any
 
 CASES = {"coarse": "coarse", "paper": "paper"}
 #: Newton factor policies (NewtonOptions fields); "default" is NewtonOptions() as it stands.
@@ -52,7 +53,8 @@ def run_case(
     t0 = time.perf_counter()
     plant = build_arm_plant(ExperimentConfig(level=level, linear_solver=solver, order=order))
     setup = time.perf_counter() - t0
-    plant.integrator.newton = dataclasses.replace(plant.integrator.newton, **POLICIES[policy])
+    integrator: Any = plant.integrator
+    integrator.newton = dataclasses.replace(integrator.newton, **POLICIES[policy])
     p = np.array([0.0, 20e3, 0.0, 20e3])
     plant.reset(plant.equilibrium(p, load_steps=2))
     # Warm-up step (numba compilation, PARDISO analysis), not timed.
@@ -63,6 +65,7 @@ def run_case(
         t, cpu = time.perf_counter(), time.process_time()
         plant.step(Control(pk), 0.01)
         st = plant.last_report
+        assert st is not None
         rows.append(
             (
                 time.perf_counter() - t,
@@ -83,7 +86,7 @@ def run_case(
 
     return {
         "level": level,
-        "solver": plant.integrator.solver(plant.system).name,
+        "solver": integrator.solver(plant.system).name,
         "tets": c["actuator_tets"] + c["spine_tets"],
         "unknowns": plant.system.dofmap.n_reduced,
         "nnz": plant.system.assembler.nnz,

@@ -243,7 +243,7 @@ def minimize(
                 t1 = time.perf_counter()
                 H = objective(u, 2, first_mode)[2]
                 res.assembly_s += time.perf_counter() - t1
-                if held and use_krylov:
+                if held and use_krylov and matrix is not None:
                     t2 = time.perf_counter()
                     d, slope, k = krylov_direction(
                         matrix(H),
@@ -366,7 +366,8 @@ def _line_search(
                 if np.all(np.isfinite(g_new)) and float(np.linalg.norm(g_new)) < gnorm:
                     return alpha, True, None
         else:
-            E_new, g_new = _trial(objective, u + alpha * d, 1, mode)
+            E_new, g_res = _trial(objective, u + alpha * d, 1, mode)
+            g_new = np.full(u.shape, np.nan) if g_res is None else g_res
             res.line_search_evals += 1
             phi = 0.5 * float(g_new @ g_new) if np.all(np.isfinite(g_new)) else np.inf
             # For the exact Newton step d phi / d alpha = -2 phi at alpha = 0.
