@@ -211,6 +211,7 @@ def minimize(
     # factorisation, False once a chord step contracts |g| by less than opt.contraction. A
     # factor left by an earlier solve starts as a PCG preconditioner where PCG is available.
     chord_ok = opt.reuse_factor and not use_krylov
+    fresh_only = False  # the last chord / PCG step found no decrease: factor this iteration
     for it in range(opt.max_iterations + 1):
         gnorm = float(np.linalg.norm(g))
         res.history.append(gnorm)
@@ -228,7 +229,8 @@ def minimize(
         if it == opt.max_iterations:
             break
         d = None
-        chord = held and chord_ok
+        chord = held and chord_ok and not fresh_only
+        pcg = False
         if chord:
             t2 = time.perf_counter()
             d = -linear_solver.solve(g)
@@ -243,7 +245,7 @@ def minimize(
                 t1 = time.perf_counter()
                 H = objective(u, 2, first_mode)[2]
                 res.assembly_s += time.perf_counter() - t1
-                if held and use_krylov and matrix is not None:
+                if held and use_krylov and matrix is not None and not fresh_only:
                     t2 = time.perf_counter()
                     d, slope, k = krylov_direction(
                         matrix(H),
@@ -255,6 +257,7 @@ def minimize(
                     res.solve_s += time.perf_counter() - t2
                     res.krylov_iterations += k
                     res.krylov_steps += d is not None
+                    pcg = d is not None
                 if d is None:
                     d, slope = _newton_direction(objective, u, g, H, first_mode, linear_solver, res)
                     held = d is not None
@@ -280,6 +283,15 @@ def minimize(
         alpha, found, accepted = _line_search(
             objective, u, d, E, g, slope, first_mode, opt, conservative, res, frozen
         )
+        if not found and (chord or pcg):
+            # A step with an earlier factorisation found no decrease (e.g. the residual merit
+            # of an unsymmetric problem, where only the exact Newton step is sure to descend):
+            # redo this iterate with a fresh factorisation.
+            res.assembly_s += time.perf_counter() - t3
+            chord_ok, fresh_only = False, True
+            res.history.pop()
+            continue
+        fresh_only = False
         if not found:
             res.assembly_s += time.perf_counter() - t3
             # No decrease found; accept when already at the round-off level of the energy.
