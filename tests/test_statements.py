@@ -208,7 +208,9 @@ def test_tiny_run_obeys_its_laws(tiny_point):
     d = read_csv(workdir / "pi" / "Q1.csv")
     for i in range(1, 5):
         recorded = float(np.max(d[f"P{i}_pa"])) / out["calibration.pa_per_value"]
-        assert recorded - 1e-12 <= out[f"Q1.peak_P{i}_value"] <= 1.3 + 1e-12
+        # the series is written with 10 significant digits (statements.py, f"{v:.10g}"): a
+        # recorded value may exceed the exact one by up to 5e-10 of itself through rounding
+        assert recorded * (1.0 - 1e-9) - 1e-12 <= out[f"Q1.peak_P{i}_value"] <= 1.3 + 1e-12
     assert d["time_s"][-1] == pytest.approx(out["Q1.final_time_s"])
     assert d["tip_dz_m"][-1] == pytest.approx(QUADRANT_TARGETS_M["Q1"][2] - out["Q1.final_ez_m"])
 
