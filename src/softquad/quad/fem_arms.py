@@ -68,7 +68,7 @@ from softquad.quad.params import VehicleParams
 from softquad.quad.rotation import cross
 from softquad.solvers.newton import NewtonOptions
 
-__all__ = ["FemArms", "QuasiStaticArms", "frame_motion", "tip_axis_pairs"]
+__all__ = ["FemArms", "QuasiStaticArms", "frame_motion", "tip_axis_pairs", "tip_face_nodes"]
 
 
 def frame_motion(motion: HubMotion) -> FrameMotion:
@@ -93,6 +93,20 @@ def tip_axis_pairs(points_arm: np.ndarray, nodes: np.ndarray, tol: float = 1e-9)
     if not pairs:
         raise SceneError("the arm tip face has no vertical bottom-top node pair for the rotor axis")
     return np.array(pairs, dtype=np.int64)
+
+
+def tip_face_nodes(model, probe, to_arm_frame=None) -> tuple[np.ndarray, np.ndarray]:
+    """(nodes (k,), pairs (p, 2)) of a tip probe's face in the model's global node numbering:
+    the face nodes the rotor loads act on, and their tip_axis_pairs for the rotor axis.
+    to_arm_frame maps the body's points into the arm frame (default: they already are)."""
+    offsets, off = {}, 0
+    for b in model.bodies:
+        offsets[b.name] = off
+        off += b.mesh.n_nodes
+    points = model.body(probe.body).mesh.points
+    in_arm = points if to_arm_frame is None else to_arm_frame(points)
+    local = np.asarray(probe.frame_nodes, dtype=np.int64)
+    return local + offsets[probe.body], tip_axis_pairs(in_arm, local) + offsets[probe.body]
 
 
 def _blend(a: Control, b: Control, s: float) -> Control:
@@ -172,17 +186,10 @@ class FemArms:
 
     def _rotor_terms(self) -> tuple[list[FollowerForceTerm], list[FollowerCoupleTerm]]:
         model = self.scene.model
-        offsets, off = {}, 0
-        for b in model.bodies:
-            offsets[b.name] = off
-            off += b.mesh.n_nodes
         thrusts, couples = [], []
         for k, (probe, pl) in enumerate(zip(model.probes, self.scene.placements, strict=True)):
-            mesh = model.body(probe.body).mesh
-            local = np.asarray(probe.frame_nodes, dtype=np.int64)
-            in_arm = pl.to_arm_frame(mesh.points - pl.apply(np.zeros((1, 3)))[0])
-            pairs = tip_axis_pairs(in_arm, local) + offsets[probe.body]
-            nodes = local + offsets[probe.body]
+            origin = pl.apply(np.zeros((1, 3)))[0]
+            nodes, pairs = tip_face_nodes(model, probe, lambda x, pl=pl, o=origin: pl.to_arm_frame(x - o))
             thrusts.append(FollowerForceTerm(f"arm{k + 1}_thrust", k, nodes, pairs))
             couples.append(FollowerCoupleTerm(f"arm{k + 1}_drag", self.n_arms + k, nodes, pairs))
         return thrusts, couples

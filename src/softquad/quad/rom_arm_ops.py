@@ -41,7 +41,7 @@ from softquad.arm.scene import ArmScene, build_arm_scene
 from softquad.errors import SceneError
 from softquad.physics.follower import FollowerForceTerm
 from softquad.physics.frame import nodal_mass
-from softquad.quad.fem_arms import tip_axis_pairs
+from softquad.quad.fem_arms import tip_face_nodes
 from softquad.quad.follower_couple import FollowerCoupleTerm
 from softquad.quad.params import VehicleParams
 from softquad.quad.rotation import cross
@@ -127,15 +127,7 @@ class RomArmOperators:
     def _tip_face(self) -> None:
         sys_ = self.system
         model = sys_.model
-        probe = model.probes[0]
-        off, o = {}, 0
-        for b in model.bodies:
-            off[b.name] = o
-            o += b.mesh.n_nodes
-        local = np.asarray(probe.frame_nodes, dtype=np.int64)
-        pts = model.body(probe.body).mesh.points
-        pairs = tip_axis_pairs(pts, local) + off[probe.body]
-        nodes = local + off[probe.body]
+        nodes, pairs = tip_face_nodes(model, model.probes[0])
         # The follower terms on the face's own numbering 0..k-1 (they read x[face nodes]).
         face = np.unique(np.concatenate([nodes, pairs.ravel()]))
         index = np.searchsorted(face, nodes)

@@ -296,19 +296,12 @@ def _tip_system(plant):
     face (as softquad.quad.fem_arms builds them), cached per worker."""
     if _WORKER.get("tip_system") is None:
         from softquad.physics.follower import FollowerForceTerm
-        from softquad.quad.fem_arms import tip_axis_pairs
+        from softquad.quad.fem_arms import tip_face_nodes
         from softquad.quad.follower_couple import FollowerCoupleTerm
         from softquad.system.system import System
 
         model = plant.system.model
-        probe = model.probes[0]
-        off, o = {}, 0
-        for b in model.bodies:
-            off[b.name] = o
-            o += b.mesh.n_nodes
-        local = np.asarray(probe.frame_nodes, dtype=np.int64)
-        pairs = tip_axis_pairs(model.body(probe.body).mesh.points, local) + off[probe.body]
-        nodes = local + off[probe.body]
+        nodes, pairs = tip_face_nodes(model, model.probes[0])
         terms = [
             FollowerForceTerm("tip_thrust", 0, nodes, pairs),
             FollowerCoupleTerm("tip_drag", 1, nodes, pairs),
