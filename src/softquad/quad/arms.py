@@ -32,6 +32,7 @@ from softquad.arm.geometry import CAVITY_IDS, ArmGeometry
 from softquad.arm.materials import arm_materials
 from softquad.quad.mass import MassProperties, box_with_holes, combine, point_mass
 from softquad.quad.params import ArmLayout, RotorParams, VehicleParams
+from softquad.quad.rotation import cross
 
 __all__ = [
     "ArmInertia",
@@ -99,8 +100,8 @@ class ArmInertia:
         -w x (w x s) - 2 w x q,   -w x (J_O w) - 2 (w tr N - N^T w)."""
         s, q, N = self.first_moment, self.linear_momentum, self.velocity_moment
         J = self.inertia_about_origin
-        force = -np.cross(w, np.cross(w, s)) - 2.0 * np.cross(w, q)
-        moment = -np.cross(w, J @ w) - 2.0 * (w * np.trace(N) - N.T @ w)
+        force = -cross(w, cross(w, s)) - 2.0 * cross(w, q)
+        moment = -cross(w, J @ w) - 2.0 * (w * np.trace(N) - N.T @ w)
         return np.concatenate([force, moment])
 
     @property
