@@ -24,7 +24,7 @@ if not HAVE_NUMBA:  # pragma: no cover - numba is a dependency
 
 import numba
 
-from softquad.reduced.kernels import polar_rotation
+from softquad.reduced.kernels import _deformation_gradient, polar_rotation
 
 
 @numba.njit(cache=True)
@@ -78,17 +78,6 @@ def _positions(a, base, rows):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _gradient_of_point(x, nodes, G, e, qq, F):  # pragma: no cover - compiled
-    nn = nodes.shape[1]
-    for i in range(3):
-        for j in range(3):
-            s = 0.0
-            for aa in range(nn):
-                s += x[nodes[e, aa], i] * G[e, qq, aa, j]
-            F[i, j] = s
-
-
-@numba.njit(cache=True)
 def elastic_tangent(
     a,
     base,
@@ -132,7 +121,7 @@ def elastic_tangent(
         m, Q = W.shape
         for e in range(m):
             for qq in range(Q):
-                _gradient_of_point(x, nodes, G, e, qq, F)
+                _deformation_gradient(x, nodes, G, e, qq, F)
                 w = W[e, qq]
                 C[:, :] = 0.0
                 if block == 0:
