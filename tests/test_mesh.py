@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -23,6 +25,7 @@ from softquad.mesh.generate import (
     thick_sphere_mesh,
     thick_sphere_octant,
 )
+from softquad.mesh.gmsh_model import gmsh_session
 from softquad.mesh.io import gmsh_model_to_tetmesh, read_mesh, write_mesh
 
 SIZE = (2.0, 1.0, 0.5)
@@ -149,19 +152,38 @@ def test_read_mesh_in_millimetres(tmp_path):
 @pytest.mark.parametrize("unit", [None, "m"], ids=["no-unit", "unit-recorded"])
 @pytest.mark.parametrize("version", ["2.2", "4.1"])
 def test_written_msh_opens_in_gmsh(tmp_path, version, unit):
-    import gmsh
-
     m = to_tet10(two_region_box())
     path = tmp_path / "mesh.msh"
     write_mesh(path, m, msh_version=version, unit=unit)  # gmsh skips the $Comments unit record
-    gmsh.initialize(readConfigFiles=False, interruptible=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
+    with gmsh_session() as gmsh:
         gmsh.open(str(path))
         back = gmsh_model_to_tetmesh()
-    finally:
-        gmsh.finalize()
     assert_same_mesh(back, m)
+
+
+def _os_ignores_sigpipe() -> bool:
+    """What the kernel does with SIGPIPE for this process (signal.getsignal only says what
+    Python last set)."""
+    import signal
+
+    with open("/proc/self/status") as status:
+        lines = status.readlines()
+    for line in lines:
+        if line.startswith("SigIgn:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGPIPE - 1) & 1)
+    raise AssertionError("no SigIgn line in /proc/self/status")
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs Linux /proc")
+def test_a_gmsh_session_leaves_sigpipe_ignored():
+    """gmsh's finalize resets SIGPIPE to SIG_DFL behind Python's back; a later write to a closed
+    pipe then kills the process (CI's pytest died with status 141). The session puts it back."""
+    assert _os_ignores_sigpipe()
+    gmsh_box((1.0, 1.0, 1.0), 0.5)
+    assert _os_ignores_sigpipe()
+    with gmsh_session():
+        assert _os_ignores_sigpipe()
+    assert _os_ignores_sigpipe()
 
 
 def test_read_drops_unused_nodes(tmp_path):

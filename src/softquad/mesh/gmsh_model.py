@@ -8,6 +8,7 @@ TetMesh through the gmsh API (no file in between).
 from __future__ import annotations
 
 import contextlib
+import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -31,7 +32,9 @@ def gmsh_session(name: str = "softquad") -> Iterator[Any]:
 
     owner = not gmsh.isInitialized()
     if owner:
+        saved = _python_signal_handlers()
         gmsh.initialize(readConfigFiles=False, interruptible=False)
+        _reinstall(saved)
     gmsh.option.setNumber("General.Terminal", 0)
     gmsh.model.add(name)
     # Older gmsh has no such option; its meshes are still deterministic per run.
@@ -43,6 +46,50 @@ def gmsh_session(name: str = "softquad") -> Iterator[Any]:
         gmsh.model.remove()
         if owner:
             gmsh.finalize()
+            _reinstall(saved)
+
+
+# gmsh's initialize installs its own handlers for these signals and its finalize resets them to
+# SIG_DFL, behind Python's back: signal.getsignal still says SIGPIPE is ignored, but the process
+# now dies of the first write to a closed pipe or socket (CI's pytest died with status 141 that
+# way, some tests after a gmsh mesh, when a Ray test had left a closed socket behind).
+_GMSH_SIGNALS = tuple(
+    getattr(signal, name)
+    for name in (
+        "SIGBUS",
+        "SIGFPE",
+        "SIGHUP",
+        "SIGILL",
+        "SIGPIPE",
+        "SIGQUIT",
+        "SIGSEGV",
+        "SIGSYS",
+        "SIGTERM",
+        "SIGTRAP",
+        "SIGURG",
+        "SIGXFSZ",
+        "SIGINT",
+    )
+    if hasattr(signal, name)
+)
+
+
+def _python_signal_handlers() -> dict[int, Any]:
+    """The handlers Python has installed (SIG_IGN for SIGPIPE and SIGXFSZ at start-up, a
+    user's SIGTERM handler...); SIG_DFL and handlers set outside Python (None) are left out."""
+    out = {}
+    for sig in _GMSH_SIGNALS:
+        handler = signal.getsignal(sig)
+        if handler is not None and handler != signal.SIG_DFL:
+            out[sig] = handler
+    return out
+
+
+def _reinstall(saved: dict[int, Any]) -> None:
+    """Put Python's handlers back at the OS level (only the main thread may set them)."""
+    with contextlib.suppress(ValueError):  # not the main thread: nothing can be done there
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 def _gmsh_elements(gmsh, dim: int, entity: int) -> list[np.ndarray]:
