@@ -111,6 +111,9 @@ def test_periodic_csv_and_vtu_series(tiny_run):
     # Left pair up -> tip toward +y, growing.
     assert d["tip_dy_m"][-1] > d["tip_dy_m"][0] and d["tip_dy_m"][-1] > 0
     assert np.all(d["V2_m3"] > 0) and np.all(d["arms_max_deviation_m"] == 0)
+    # Factorisations per step: whole numbers, and the run's first solve cannot reuse a factor.
+    f = d["factorizations"]
+    assert np.all(f >= 0) and np.all(f == np.round(f)) and f[1:].sum() >= 1
     times = _assert_pvd_ok(out / "periodic" / "vtu" / "periodic.pvd")
     np.testing.assert_allclose(times, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
 

@@ -31,7 +31,7 @@ COLUMNS = (
     + [f"P{i}_pa" for i in range(1, 5)]
     + ["tip_dx_m", "tip_dy_m", "tip_dz_m"]
     + [f"V{i}_m3" for i in range(1, 5)]
-    + ["newton_iterations", "arms_max_deviation_m"]
+    + ["newton_iterations", "arms_max_deviation_m", "factorizations"]
 )
 
 
@@ -121,6 +121,8 @@ def _periodic_row(rec) -> dict:
     p = o.cavity_pressures_pa
     vols = o.cavity_volumes_m3
     row = {"time_s": rec.time_s, "newton_iterations": 0 if rec.report is None else rec.report.iterations}
+    # Chord and PCG iterations reuse a factor: the factorisations are what a step costs.
+    row["factorizations"] = getattr(rec.report, "factorizations", 0)
     row.update({f"P{i + 1}_pa": p[i] for i in range(4)})
     row.update({"tip_dx_m": d[0, 0], "tip_dy_m": d[0, 1], "tip_dz_m": d[0, 2]})
     row.update({f"V{i + 1}_m3": vols[i] for i in range(4)})

@@ -42,7 +42,7 @@ from softquad.simulate.recorders import read_csv
 COLUMNS = (
     ["time_s", "error_norm_m", "u_pa", "integral_m_s"]
     + [f"P{i}_pa" for i in range(1, 5)]
-    + ["tip_dx_m", "tip_dy_m", "tip_dz_m", "ex_m", "ey_m", "ez_m", "newton_iterations"]
+    + ["tip_dx_m", "tip_dy_m", "tip_dz_m", "ex_m", "ey_m", "ez_m", "newton_iterations", "factorizations"]
 )
 
 
@@ -206,6 +206,8 @@ def _pi_row(rec, target: np.ndarray) -> dict:
     d = rec.observation.tip_displacements_m[0]
     info = rec.controller.last_info if rec.k > 0 else None
     row = {"time_s": rec.time_s, "newton_iterations": 0 if rec.report is None else rec.report.iterations}
+    # Chord and PCG iterations reuse a factor: the factorisations are what a step costs.
+    row["factorizations"] = getattr(rec.report, "factorizations", 0)
     if info is None:
         e = target - d
         row.update(error_norm_m=np.nan, u_pa=0.0, integral_m_s=0.0)
