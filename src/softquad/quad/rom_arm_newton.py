@@ -25,6 +25,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from softquad.errors import ConvergenceError
+from softquad.quad import rom_newton_kernel as kern
 from softquad.quad.arms import ArmInertia, HubMotion
 from softquad.quad.coupling import locked_inertia
 from softquad.quad.mass import MassProperties
@@ -128,14 +129,11 @@ class RomArmsNewton:
         self.refreshes += 1
 
     # ------------------------------------------------------------------ the solve
-    def _solve(self, motion, thrusts, torques, pressures, h: float | None):
-        """Static (h None) or one implicit Euler step of size h, all four arms; returns a1."""
-        r = self.r
-        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
-        pressures = np.asarray(pressures, float).reshape(4, 4)
+    def _prepare(self, motion, thrusts, torques, pressures, h: float | None):
+        """What a solve needs besides the iterate: (cs, Fs, inert | None, rhs_const | None, start
+        a, the step's mass shift for the refresh)."""
         cs, Fs = self._arm_loads(motion, h)
         inert = rhs_const = None
-        U = K = None
         shift = 0.0
         if h is not None:
             Mr = self.ops.reduced_mass / h**2
@@ -149,6 +147,63 @@ class RomArmsNewton:
             a = self.a + h * self.v
         else:
             a = self.a.copy()
+        return cs, Fs, inert, rhs_const, a, shift
+
+    def _kernel_arguments(self, pressures: np.ndarray) -> tuple[tuple, tuple]:
+        """(pot, tip) of rom_newton_kernel.residual: the potential's arrays with the four arms'
+        wall scales stacked, and the tip face's operators."""
+        pots = [self.model.kernel_arguments(p) for p in pressures]
+        scales = np.ascontiguousarray([q[-2] for q in pots], dtype=float)
+        ops = self.ops
+        tip = (
+            ops.xt0,
+            ops.Vt,
+            np.ascontiguousarray(ops.pairs_local, np.int64),
+            ops.load_local.astype(np.int64),
+        )
+        return (*pots[0][:-2], scales, pots[0][-1]), tip
+
+    def _solve(self, motion, thrusts, torques, pressures, h: float | None):
+        """Static (h None) or one implicit Euler step of size h, all four arms; returns a1. The
+        loop of _solve_reference, compiled (softquad.quad.rom_newton_kernel)."""
+        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
+        pressures = np.asarray(pressures, float).reshape(4, 4)
+        cs, Fs, inert, rhs_const, a, shift = self._prepare(motion, thrusts, torques, pressures, h)
+        if self._slow is None:
+            self._refresh(a, thrusts, torques, pressures, shift)
+        pot, tip = self._kernel_arguments(pressures)
+        has_inert = inert is not None
+        inert_a = inert if inert is not None else np.zeros((1, 1))
+        rhs = rhs_const if rhs_const is not None else np.zeros(1)
+        cs_a, Fs_a = np.ascontiguousarray(cs), np.ascontiguousarray(Fs)
+        tol, fresh, passes = -1.0, False, self.max_iterations
+        while True:
+            assert self._slow is not None
+            status, a, tol, rn, fresh, used, its = kern.newton_loop(
+                np.ascontiguousarray(a), self._slow, cs_a, Fs_a, thrusts, torques, inert_a, has_inert, rhs,
+                pot, tip, self.rtol, tol, self._length_scale, self.contraction, passes, fresh,
+            )  # fmt: skip
+            self.iterations += int(its)
+            passes -= int(used)
+            if status == kern.REFRESH:
+                self._refresh(a, thrusts, torques, pressures, shift)
+                continue
+            break
+        if status == kern.START_INVERTED:
+            raise ConvergenceError("ROM arms: an element of the start shape is inverted")
+        if status == kern.CONVERGED or (status == kern.EXHAUSTED and rn <= tol):
+            return a
+        raise ConvergenceError(
+            f"ROM arms: Newton did not converge at t = {self.time:.6g} s (|R| = {rn:.3e}, tolerance "
+            f"{tol:.3e}); try a smaller step (--arm-rate) or the FEM arms"
+        )
+
+    def _solve_reference(self, motion, thrusts, torques, pressures, h: float | None):
+        """_solve in Python and NumPy: the reference the compiled loop is tested against."""
+        r = self.r
+        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
+        pressures = np.asarray(pressures, float).reshape(4, 4)
+        cs, Fs, inert, rhs_const, a, shift = self._prepare(motion, thrusts, torques, pressures, h)
         if self._slow is None:
             self._refresh(a, thrusts, torques, pressures, shift)
 
