@@ -25,6 +25,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from softquad.errors import ConvergenceError
+from softquad.quad import rom_coupling_kernel as ck
 from softquad.quad import rom_newton_kernel as kern
 from softquad.quad.arms import ArmInertia, HubMotion
 from softquad.quad.coupling import locked_inertia
@@ -54,6 +55,7 @@ class RomArmsNewton:
     iterations: int
     refreshes: int
     _slow: np.ndarray | None
+    _coupling: tuple | None
     _length_scale: float
 
     def inertia(self) -> ArmInertia:
@@ -62,10 +64,25 @@ class RomArmsNewton:
     def _rigid_rows_hub(self, k: int, a: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def _rigid_rows_all(self, A: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ loads
     def _arm_loads(self, motion: HubMotion, h: float | None):
         """Per arm: the constant c_k and the matrix F_k of the frame loads c + F a (arm frame,
-        Coriolis from a0 = self.a with 1/h; none in statics)."""
+        Coriolis from a0 = self.a with 1/h; none in statics); compiled
+        (rom_coupling_kernel.arm_loads), (4, r) and (4, r, r)."""
+        w, al = np.asarray(motion.angular_velocity, float), np.asarray(motion.angular_acceleration, float)
+        b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
+        ops = self.ops
+        coriolis = h is not None and bool(np.any(w))
+        return ck.arm_loads(
+            w, al, b, self.rotations, self.offsets, ops.B, ops.flat_e, ops.flat_C, self.a,
+            1.0 if h is None else float(h), coriolis,
+        )  # fmt: skip
+
+    def _arm_loads_reference(self, motion: HubMotion, h: float | None):
+        """_arm_loads in NumPy (lists of c_k, F_k): the reference of the compiled kernel."""
         w, al = np.asarray(motion.angular_velocity, float), np.asarray(motion.angular_acceleration, float)
         b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
         ops = self.ops
@@ -140,9 +157,11 @@ class RomArmsNewton:
             shift = Mr
             inert = np.kron(np.eye(4), Mr)
             if self.hub is not None:
-                U = np.vstack([self._rigid_rows_hub(k, self.a[k]).T for k in range(4)])  # (4r, 6)
+                rows = self._rigid_rows_all(self.a)  # (4, 6, r)
+                U = rows.transpose(0, 2, 1).reshape(4 * self.r, 6)
                 K = locked_inertia(self.hub, self.inertia())
                 inert = inert - U @ np.linalg.solve(K, U.T) / h**2
+                self._coupling = (rows, K)
             rhs_const = (self.a + h * self.v).ravel()
             a = self.a + h * self.v
         else:

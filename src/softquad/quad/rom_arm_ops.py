@@ -119,6 +119,7 @@ class RomArmOperators:
         self.L0 = np.einsum("klm,mlr->kr", LEVI_CIVITA, self.e)  # (3, r)
         self.Leps = np.einsum("klm,lmij->kij", LEVI_CIVITA, self.C)  # (3, r, r): row a^T Leps[k]
         self.flat_C = self.C.reshape(9, r * r)
+        self.C9 = np.ascontiguousarray(self.C.reshape(9, r, r))
         self.flat_e = self.e.reshape(9, r)
         self.stacked_C = np.ascontiguousarray(self.C.reshape(9, r, r).transpose(1, 0, 2).reshape(r, 9 * r))
         self._tip_face()

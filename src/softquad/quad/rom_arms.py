@@ -49,8 +49,8 @@ import numpy as np
 from softquad.arm.scene import quad_placements
 from softquad.errors import ConvergenceError, SceneError
 from softquad.model.state import State
+from softquad.quad import rom_coupling_kernel as ck
 from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
-from softquad.quad.coupling import locked_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.params import VehicleParams
 from softquad.quad.rom_arm_newton import RomArmsNewton
@@ -121,6 +121,7 @@ class RomArms(RomArmsNewton):
         self._inertia: ArmInertia | None = None
         self._last_loads: np.ndarray | None = None  # the loads of the last settle (ramp start)
         self._poses: tuple | None = None
+        self._coupling: tuple | None = None  # (rigid rows at a0, locked inertia) of the last step
 
     def couple_to_hub(self, hub: MassProperties | None) -> None:
         """Solve each step with the hub's six DOFs implicit (module docstring; as FemArms)."""
@@ -201,8 +202,17 @@ class RomArms(RomArmsNewton):
     # ------------------------------------------------------------------ inertia
     def _arm_inertia(self, a: np.ndarray, v: np.ndarray, b: np.ndarray | None = None) -> ArmInertia:
         """Moments of the four arms at a (velocities v), hub frame; b: second positions for the
-        cross second moment sum m_ij x_i(a) x_j(b)^T (default a). All arms at once (a handful
-        of array calls: the vehicle asks for this every step)."""
+        cross second moment sum m_ij x_i(a) x_j(b)^T (default a). Compiled
+        (rom_coupling_kernel.arm_moments: the vehicle asks for this every step)."""
+        ops = self.ops
+        s, G, q, h, N = ck.arm_moments(
+            a, v, a if b is None else b, self.rotations, self.offsets, ops.mass, ops.S0, ops.B,
+            ops.flat_e, ops.C9, ops.G0,
+        )  # fmt: skip
+        return ArmInertia(4 * ops.mass, s, G, q, h, N)
+
+    def _arm_inertia_reference(self, a: np.ndarray, v: np.ndarray, b: np.ndarray | None = None) -> ArmInertia:
+        """_arm_inertia in NumPy (the reference of the compiled kernel)."""
         ops = self.ops
         m, R, o = ops.mass, self.rotations, self.offsets
         b = a if b is None else b
@@ -229,6 +239,11 @@ class RomArms(RomArmsNewton):
         if self._inertia is None:
             self._inertia = self._arm_inertia(self.a, self.v)
         return self._inertia
+
+    def _rigid_rows_all(self, A: np.ndarray) -> np.ndarray:
+        """(4, 6, r): _rigid_rows_hub of every arm at the rows of A, compiled."""
+        ops = self.ops
+        return ck.rigid_rows_hub(A, self.rotations, self.offsets, ops.B, ops.L0, ops.Leps)
 
     def _rigid_rows_hub(self, k: int, a: np.ndarray) -> np.ndarray:
         """(6, r) of arm k, hub frame: [sum (M V d) ; sum x_hub x (M V d)] about the hub origin."""
@@ -312,12 +327,11 @@ class RomArms(RomArmsNewton):
         old = self.inertia()
         a1 = self._solve(motion, thrusts, torques, p, h)
         d = a1 - a0 - h * v0
-        held = np.zeros(6)
-        for k in range(4):
-            held -= self._rigid_rows_hub(k, a1[k]) @ d[k] / h**2
+        held = -np.einsum("kir,kr->i", self._rigid_rows_all(a1), d) / h**2
         if self.hub is not None:
-            U_T_d = sum(self._rigid_rows_hub(k, a0[k]) @ d[k] for k in range(4))
-            A_rel = -np.linalg.solve(locked_inertia(self.hub, old), U_T_d) / h**2
+            assert self._coupling is not None  # (rows at a0, K) of this step's _prepare
+            rows0, K = self._coupling
+            A_rel = -np.linalg.solve(K, np.einsum("kir,kr->i", rows0, d)) / h**2
             new = self._arm_inertia(a1, np.zeros_like(a1), a0)  # cross moment x_new, x_old
             lin, ang = A_rel[:3], A_rel[3:]
             Gno = new.second_moment

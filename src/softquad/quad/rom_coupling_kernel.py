@@ -1,0 +1,164 @@
+"""Compiled per-step quantities of the four reduced arms in the hub frame (RomArms).
+
+Three kernels, each the same formulas as the NumPy code it replaces (tested against it on
+random inputs, tests/test_quad_fast_kernels.py), in scalar loops instead of a few dozen small
+NumPy calls per control step (operators: softquad.quad.rom_arm_ops, module docstring):
+
+* arm_moments: RomArms._arm_inertia_reference, the mass moments of the reconstructed arms,
+    s = sum_k m o_k + R_k (S0 + B^T a_k),
+    G = sum_k m o_k o_k^T + o_k sb_k^T + sa_k o_k^T + R_k G_k R_k^T,
+    G_k = G0 + e(b_k)^T + e(a_k) + a_k^T C_lm b_k,  N_k = e(v_k)^T + a_k^T C_lm v_k,
+    q = sum_k R_k B^T v_k,  h = sum_k o_k x q_k + R_k eps : N_k,  N = sum_k o_k q_k^T + R_k N_k R_k^T;
+* rigid_rows_hub: RomArms._rigid_rows_hub for all arms, [R_k P_f ; [o_k] R_k P_f + R_k P_m(a_k)]
+  with P_f = B^T, P_m = L0 + a_k . Leps;
+* arm_loads: RomArmsNewton._arm_loads, the frame loads c_k + F_k a per arm.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["arm_moments", "rigid_rows_hub", "arm_loads"]
+
+_EPS = ((0, 1, 2, 1.0), (1, 2, 0, 1.0), (2, 0, 1, 1.0), (0, 2, 1, -1.0), (2, 1, 0, -1.0), (1, 0, 2, -1.0))
+
+
+@numba.njit(cache=True)
+def _rot(R, x):  # pragma: no cover - compiled
+    y = np.empty(3)
+    for i in range(3):
+        y[i] = R[i, 0] * x[0] + R[i, 1] * x[1] + R[i, 2] * x[2]
+    return y
+
+
+@numba.njit(cache=True)
+def _rot_t(R, x):  # pragma: no cover - compiled
+    y = np.empty(3)
+    for i in range(3):
+        y[i] = R[0, i] * x[0] + R[1, i] * x[1] + R[2, i] * x[2]
+    return y
+
+
+@numba.njit(cache=True)
+def _cross(a, b):  # pragma: no cover - compiled
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@numba.njit(cache=True)
+def _quad_forms(C9, a, b):  # pragma: no cover - compiled
+    """(3, 3): a^T C_lm b for the nine (l, m)."""
+    r = a.shape[0]
+    out = np.zeros((3, 3))
+    for n in range(9):
+        s = 0.0
+        for i in range(r):
+            if a[i] != 0.0:
+                t = 0.0
+                for j in range(r):
+                    t += C9[n, i, j] * b[j]
+                s += a[i] * t
+        out[n // 3, n % 3] = s
+    return out
+
+
+@numba.njit(cache=True)
+def _e_of(flat_e, a):  # pragma: no cover - compiled
+    return np.dot(flat_e, a).reshape(3, 3)
+
+
+@numba.njit(cache=True)
+def arm_moments(A, Vel, Bsec, R, o, m, S0, B, flat_e, C9, G0):  # pragma: no cover - compiled
+    """(s (3,), G (3, 3), q (3,), h (3,), N (3, 3)) of all arms, hub frame (module docstring);
+    Bsec: the second positions b of the cross moment (A for the plain second moment)."""
+    n_arms = A.shape[0]
+    s = np.zeros(3)
+    G = np.zeros((3, 3))
+    q = np.zeros(3)
+    h = np.zeros(3)
+    N = np.zeros((3, 3))
+    for k in range(n_arms):
+        a, b, v = A[k], Bsec[k], Vel[k]
+        Rk, ok = R[k], o[k]
+        sa = _rot(Rk, S0 + np.dot(a, B))
+        sb = _rot(Rk, S0 + np.dot(b, B))
+        ea = _e_of(flat_e, a)
+        eb = _e_of(flat_e, b)
+        Gk = G0 + eb.T + ea + _quad_forms(C9, a, b)
+        Nk = _e_of(flat_e, v).T + _quad_forms(C9, a, v)
+        qk = _rot(Rk, np.dot(v, B))
+        RG = np.dot(np.dot(Rk, Gk), Rk.T)
+        RN = np.dot(np.dot(Rk, Nk), Rk.T)
+        hl = np.zeros(3)
+        for i, j, l, sign in _EPS:
+            hl[i] += sign * Nk[j, l]
+        s += m * ok + sa
+        oq = _cross(ok, qk)
+        Rh = _rot(Rk, hl)
+        for i in range(3):
+            q[i] += qk[i]
+            h[i] += oq[i] + Rh[i]
+            for j in range(3):
+                G[i, j] += m * ok[i] * ok[j] + ok[i] * sb[j] + sa[i] * ok[j] + RG[i, j]
+                N[i, j] += ok[i] * qk[j] + RN[i, j]
+    return s, G, q, h, N
+
+
+@numba.njit(cache=True)
+def rigid_rows_hub(A, R, o, B, L0, Leps):  # pragma: no cover - compiled
+    """(n_arms, 6, r): RomArms._rigid_rows_hub(k, A[k]) for every arm."""
+    n_arms, r = A.shape
+    out = np.empty((n_arms, 6, r))
+    for k in range(n_arms):
+        Pm = L0.copy()
+        for j in range(r):
+            aj = A[k, j]
+            for i in range(3):
+                for c in range(r):
+                    Pm[i, c] += aj * Leps[i, j, c]
+        Rk, ok = R[k], o[k]
+        for c in range(r):
+            F = _rot(Rk, B[c])
+            M = _rot(Rk, Pm[:, c])
+            oF = _cross(ok, F)
+            for i in range(3):
+                out[k, i, c] = F[i]
+                out[k, 3 + i, c] = oF[i] + M[i]
+    return out
+
+
+@numba.njit(cache=True)
+def arm_loads(w, al, bvec, R, o, B, flat_e, flat_C, A0, h, coriolis):  # pragma: no cover - compiled
+    """(cs (n_arms, r), Fs (n_arms, r, r)): RomArmsNewton._arm_loads; coriolis: h is a step
+    (not statics) and w is not zero."""
+    n_arms, r = A0.shape
+    cs = np.empty((n_arms, r))
+    Fs = np.empty((n_arms, r, r))
+    for k in range(n_arms):
+        Rk, ok = R[k], o[k]
+        wk = _rot_t(Rk, w)
+        ak = _rot_t(Rk, al)
+        bu = _rot_t(Rk, bvec - _cross(al, ok) - _cross(w, _cross(w, ok)))
+        # A = -[ak] - [wk]^2 with [wk]^2 = wk wk^T - |wk|^2 I
+        Am = np.empty((3, 3))
+        ww = wk[0] * wk[0] + wk[1] * wk[1] + wk[2] * wk[2]
+        for i in range(3):
+            for j in range(3):
+                Am[i, j] = -(wk[i] * wk[j]) + (ww if i == j else 0.0)
+        Am[0, 1] += ak[2]
+        Am[0, 2] -= ak[1]
+        Am[1, 0] -= ak[2]
+        Am[1, 2] += ak[0]
+        Am[2, 0] += ak[1]
+        Am[2, 1] -= ak[0]
+        Af = Am.reshape(9)
+        c = np.dot(B, bu) + np.dot(Af, flat_e)
+        F = np.dot(Af, flat_C).reshape(r, r)
+        if coriolis:
+            Wf = np.array([0.0, -wk[2], wk[1], wk[2], 0.0, -wk[0], -wk[1], wk[0], 0.0])
+            Cw = np.dot(Wf, flat_C).reshape(r, r)
+            F = F - (2.0 / h) * Cw
+            c = c + (2.0 / h) * np.dot(Cw, A0[k])
+        cs[k] = c
+        Fs[k] = F
+    return cs, Fs
