@@ -42,18 +42,11 @@ from softquad.quad.coupling import (
     Pose,
     composite_com,
     rigid_frame_acceleration,
-    rotor_wrench_world,
-    solve_hub_velocity,
     total_momentum,
 )
 from softquad.quad.dynamics import (
     HubState,
-    P,
-    Q,
     RigidBodyModel,
-    V,
-    W,
-    rk4_step,
     rotor_wrench,
     state_derivative,
 )
@@ -61,6 +54,8 @@ from softquad.quad.hover_trim import HoverTrimProblem, TrimResult, solve_hover_t
 from softquad.quad.mass import MassProperties, box, combine
 from softquad.quad.params import VehicleParams
 from softquad.quad.rotation import cross, quat_from_rotvec, quat_to_rotmat
+from softquad.quad.soft_step import SoftStep
+from softquad.quad.vehicle_kernel import rk4_step as rk4_kernel
 
 __all__ = ["Quadrotor", "hub_mass"]
 
@@ -111,6 +106,8 @@ class Quadrotor:
         self.last_trim: TrimResult | None = None  # the soft arms' last hover trim (hover_speeds)
         if hasattr(self.arms, "couple_to_hub"):
             self.arms.couple_to_hub(self.rigid)  # the hub's DOFs implicit in the arms' step
+        self._soft_step = SoftStep(self)
+        self._soft_model = self.model()  # soft arms: what the hub's RK4 needs (poses unused)
         self.state = self.hover_state(np.zeros(3), pressures=pressures)
 
     # ------------------------------------------------------------------ mass and geometry
@@ -334,54 +331,27 @@ class Quadrotor:
         return self.state
 
     def _integrate_hub(self, speed_cmd, dt, substeps, extra_f, extra_t) -> np.ndarray:
-        model = self.model()
+        """`substeps` RK4 steps (dynamics.rk4_step, compiled: vehicle_kernel.rk4_step). Soft
+        arms: the rotor loads are in the root wrench, so the rotor poses do not enter."""
+        model = self.model() if not self.soft else self._soft_model
         x = self.state.vector()
-        h = dt / substeps
-        for _ in range(substeps):
-            x = rk4_step(x, speed_cmd, h, model, extra_f, extra_t)
+        cmd = np.clip(speed_cmd, model.speed_min_rad_s, model.speed_max_rad_s)
+        zero = np.zeros(3)
+        f = zero if extra_f is None else np.asarray(extra_f, float)
+        t = zero if extra_t is None else np.asarray(extra_t, float)
+        x, ok = rk4_kernel(
+            x, cmd, dt / substeps, int(substeps), model.mass, model.inertia, model.inertia_inv,
+            model.gravity, model.wrench_per_thrust, model.thrust_coefficient, model.apply_rotor_loads,
+            model.time_constant_s, f, t,
+        )  # fmt: skip
+        if not ok:
+            raise FloatingPointError(f"rigid-body step produced non-finite values (dt = {dt / substeps} s)")
         x[13:] = np.clip(x[13:], model.speed_min_rad_s, model.speed_max_rad_s)
         return x
 
     def _step_soft(self, speed_cmd, dt, pressures, substeps) -> np.ndarray:
-        s0 = self.state
-        thrusts, torques = self.rotor_loads()
-        pose0 = Pose(s0.position, s0.rotation)
-        arms0 = self.arms.inertia()
-        rho = composite_com(pose0, self.rigid, arms0)  # fixed reference point of the step
-        P0, L0 = total_momentum(pose0, s0.velocity, s0.angular_velocity, self.rigid, arms0, rho)
-        F0, M0 = self._rotor_wrench_world(pose0, thrusts, torques, rho)
-        motion = self.arm_frame_motion()
-        result = self.arms.step(motion, thrusts, torques, pressures, dt)
-        self.root_force, self.root_torque = result.root_force_n, result.root_torque_nm
-        self._model = None
-        f, t = self._root_wrench_body()
-        x = self._integrate_hub(speed_cmd, dt, substeps, f, t)
-        if self.coupling == "momentum":
-            x = self._exchange_impulse(x, dt, thrusts, torques, rho, P0, L0, F0, M0)
-        return x
-
-    def _exchange_impulse(self, x, dt, thrusts, torques, rho, P0, L0, F0, M0) -> np.ndarray:
-        """The momentum-consistent end of a soft step (module docstring): the composite com
-        moves by dt (P0 + P1) / (2 m) and the hub's velocity makes the total momentum P1, L1."""
-        R1 = quat_to_rotmat(x[Q])
-        arms1 = self.arms.inertia()
-        m = self.total_mass
-        weight = m * self.gravity
-        F1, _ = self._rotor_wrench_world(Pose(x[P], R1), thrusts, torques, rho)
-        P1 = P0 + dt * (weight + 0.5 * (F0 + F1))
-        # Translate the vehicle so that its com is where the trapezoidal momentum puts it; then
-        # the angular momentum about the moving com is conserved too when P is.
-        c_target = rho + 0.5 * dt * (P0 + P1) / m
-        x[P] += c_target - composite_com(Pose(x[P], R1), self.rigid, arms1)
-        pose1 = Pose(x[P], R1)
-        _, M1 = self._rotor_wrench_world(pose1, thrusts, torques, rho)
-        L1 = L0 + dt * (0.5 * (M0 + M1) + 0.5 * cross(c_target - rho, weight))
-        x[V], x[W] = solve_hub_velocity(P1, L1, pose1, self.rigid, arms1, rho)
-        return x
-
-    def _rotor_wrench_world(self, pose: Pose, thrusts, torques, about) -> tuple[np.ndarray, np.ndarray]:
-        points, axes = self.arms.rotor_positions(), self.arms.rotor_axes()
-        return rotor_wrench_world(pose, self.rigid.com, points, axes, thrusts, torques, about)
+        """The soft step of the module docstring (softquad.quad.soft_step, compiled pieces)."""
+        return self._soft_step(speed_cmd, dt, pressures, substeps)
 
     def momentum(self, about: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Total linear momentum (kg m/s) and angular momentum (kg m^2/s) about `about` (world;
