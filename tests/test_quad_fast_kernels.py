@@ -139,3 +139,91 @@ def test_arm_moments_kernel_is_linear_in_the_velocity(arms):
         close(m12[i], m1[i] + 2 * m2[i])
     for i in (0, 1):
         close(m12[i], m1[i])
+
+
+# ---------------------------------------------------------------------------- vehicle kernels
+def random_hub(rng):
+    from softquad.quad.mass import MassProperties
+
+    L = rng.standard_normal((3, 3))
+    return MassProperties(0.6, rng.normal(0, 0.01, 3), 1e-3 * (L @ L.T + np.eye(3)))
+
+
+def random_arm_inertia(rng):
+    from softquad.quad.arms import ArmInertia
+
+    L = rng.standard_normal((3, 3))
+    return ArmInertia(
+        0.4, rng.normal(0, 0.02, 3), 1e-3 * (L @ L.T + np.eye(3)), rng.normal(0, 0.01, 3),
+        rng.normal(0, 1e-3, 3), rng.normal(0, 1e-3, (3, 3)),
+    )  # fmt: skip
+
+
+def random_rotation(rng):
+    from softquad.quad.rotation import quat_from_rotvec, quat_to_rotmat
+
+    return quat_to_rotmat(quat_from_rotvec(rng.normal(0, 1, 3)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_vehicle_kernels_equal_the_coupling_functions(seed):
+    from softquad.quad import coupling
+    from softquad.quad import vehicle_kernel as vk
+
+    rng = np.random.default_rng(seed)
+    hub, arms = random_hub(rng), random_arm_inertia(rng)
+    R, c, about = random_rotation(rng), rng.normal(0, 1, 3), rng.normal(0, 1, 3)
+    pose = coupling.Pose(c, R)
+    A, b = vk.momentum_map(
+        R, c, hub.mass, hub.com, hub.inertia, arms.mass, arms.first_moment, arms.second_moment,
+        arms.linear_momentum, arms.angular_momentum, about,
+    )  # fmt: skip
+    A_ref, b_ref = coupling.momentum_map(pose, hub, arms, about)
+    close(A, A_ref)
+    close(b, b_ref)
+    close(
+        vk.composite_com(R, c, hub.mass, hub.com, arms.mass, arms.first_moment),
+        coupling.composite_com(pose, hub, arms),
+    )
+    pts, axes = rng.normal(0, 0.2, (4, 3)), rng.normal(0, 1, (4, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    thrusts, torques = rng.uniform(1, 4, 4), rng.normal(0, 0.05, 4)
+    got = vk.rotor_wrench_world(R, c, hub.com, pts, axes, thrusts, torques, about)
+    want = coupling.rotor_wrench_world(pose, hub.com, pts, axes, thrusts, torques, about)
+    for g, w in zip(got, want, strict=True):
+        close(g, w)
+    w, g_hub = rng.normal(0, 3, 3), rng.normal(0, 9.81, 3)
+    got = vk.rigid_frame_acceleration(
+        coupling.spatial_inertia(hub), hub.mass, hub.com, hub.inertia_about(np.zeros(3)), arms.mass,
+        arms.first_moment, arms.second_moment, arms.linear_momentum, arms.velocity_moment, w, pts, axes,
+        thrusts, torques, g_hub,
+    )  # fmt: skip
+    close(got, coupling.rigid_frame_acceleration(hub, arms, w, pts, axes, thrusts, torques, g_hub))
+
+
+@pytest.mark.parametrize("apply_rotor_loads", [True, False])
+def test_rk4_kernel_equals_dynamics_rk4_step(apply_rotor_loads):
+    from softquad.quad import vehicle_kernel as vk
+    from softquad.quad.dynamics import RigidBodyModel, rk4_step
+
+    rng = np.random.default_rng(7)
+    hub = random_hub(rng)
+    axes = np.tile([0.0, 0.0, 1.0], (4, 1)) + rng.normal(0, 0.1, (4, 3))
+    model = RigidBodyModel(
+        hub.mass, hub.inertia, np.array([0, 0, -9.81]), rng.normal(0, 0.2, (4, 3)), axes,
+        np.array([1.0, -1, 1, -1]), 1e-6, 1e-8, 0.03, 50.0, 2500.0, apply_rotor_loads,
+    )  # fmt: skip
+    x = np.concatenate(
+        [rng.normal(0, 1, 6), [1.0, 0.1, -0.2, 0.3], rng.normal(0, 2, 3), rng.uniform(800, 1500, 4)]
+    )
+    x[6:10] /= np.linalg.norm(x[6:10])
+    cmd, f, t = rng.uniform(800, 1500, 4), rng.normal(0, 1, 3), rng.normal(0, 0.1, 3)
+    want = x
+    for _ in range(3):
+        want = rk4_step(want, cmd, 0.002, model, f, t)
+    got, ok = vk.rk4_step(
+        x, cmd, 0.002, 3, model.mass, model.inertia, model.inertia_inv, model.gravity,
+        model.wrench_per_thrust, model.thrust_coefficient, apply_rotor_loads, model.time_constant_s, f, t,
+    )  # fmt: skip
+    assert ok
+    close(got, want)
