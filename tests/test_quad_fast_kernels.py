@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from softquad.quad import rom_arms_reference as ref
 from softquad.quad import rom_coupling_kernel as ck
 from softquad.quad import rom_newton_kernel as kern
 from softquad.quad.arms import HubMotion
@@ -60,7 +61,7 @@ def test_arm_moments_equal_the_numpy_moments(arms, seed):
     rng = random_state(arms, seed)
     b = arms.a + 1e-3 * rng.standard_normal(arms.a.shape)
     for args in ((arms.a, arms.v), (arms.a, np.zeros_like(arms.v), b)):
-        got, want = arms._arm_inertia(*args), arms._arm_inertia_reference(*args)
+        got, want = arms._arm_inertia(*args), ref.arm_inertia_reference(arms, *args)
         assert got.mass == want.mass
         for f in ("first_moment", "second_moment", "linear_momentum", "angular_momentum", "velocity_moment"):
             close(getattr(got, f), getattr(want, f))
@@ -91,6 +92,25 @@ def test_tip_loads_equal_the_operators_tip_loads(params, arms):
     torques = params.arms.spin_directions * rng.uniform(0.01, 0.05, 4)
     _, tip = arms._kernel_arguments(np.zeros((4, 4)))
     close(kern.tip_loads(arms.a, thrusts, torques, *tip), arms.ops.tip_loads(arms.a, thrusts, torques))
+
+
+def test_rotor_poses_and_external_wrench_equal_the_numpy_ones(params, arms):
+    rng = random_state(arms, 8)
+    arms._poses = None
+    for got, want in zip(arms._rotor_poses(), ref.rotor_poses_reference(arms), strict=True):
+        close(got, want)
+    motion = random_motion(rng)
+    thrusts, torques = rng.uniform(1.0, 4.0, 4), rng.normal(0, 0.05, 4)
+    inert = arms._arm_inertia(arms.a, arms.v)
+    close(
+        arms._external_wrench(motion, thrusts, torques, inert),
+        ref.external_wrench_reference(arms, motion, thrusts, torques, inert),
+    )
+
+
+def test_tip_displacements_equal_the_models(arms):
+    random_state(arms, 9)
+    close(arms.tip_displacements(), np.array([arms.model.tip_displacements(a)[0] for a in arms.a]))
 
 
 def test_lu_solves_a_random_unsymmetric_system():

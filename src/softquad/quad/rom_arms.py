@@ -54,7 +54,7 @@ from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
 from softquad.quad.mass import MassProperties
 from softquad.quad.params import VehicleParams
 from softquad.quad.rom_arm_newton import RomArmsNewton
-from softquad.quad.rom_arm_ops import LEVI_CIVITA, RomArmOperators, flight_reduced_model
+from softquad.quad.rom_arm_ops import RomArmOperators, flight_reduced_model
 from softquad.quad.rotation import cross, hat
 from softquad.reduced.model_file import ReducedModelFile
 
@@ -106,6 +106,8 @@ class RomArms(RomArmsNewton):
             [np.zeros(3) if p.offset_m is None else np.asarray(p.offset_m, float) for p in pl]
         )
         self.hub: MassProperties | None = None
+        self._pairs = np.ascontiguousarray(self.ops.pairs_local, np.int64)
+        self._load_local = np.ascontiguousarray(self.ops.load_local, np.int64)
         self.iterations = 0  # Newton iterations and tangent refreshes so far (diagnostics)
         self.refreshes = 0
         self.reset()
@@ -122,6 +124,12 @@ class RomArms(RomArmsNewton):
         self._last_loads: np.ndarray | None = None  # the loads of the last settle (ramp start)
         self._poses: tuple | None = None
         self._coupling: tuple | None = None  # (rigid rows at a0, locked inertia) of the last step
+        self._tips: tuple | None = None  # (a, tip displacements at a)
+
+    def warm_up(self) -> None:
+        """Load the compiled kernels of a step that a settle does not call (SoftStep.warm_up)."""
+        self._rigid_rows_all(self.a)
+        self.tip_displacements()
 
     def couple_to_hub(self, hub: MassProperties | None) -> None:
         """Solve each step with the hub's six DOFs implicit (module docstring; as FemArms)."""
@@ -150,11 +158,12 @@ class RomArms(RomArmsNewton):
 
     def _rotor_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(points, axes) of the rotors, hub frame; cached for the current a (the vehicle asks
-        for them several times per step)."""
+        for them several times per step); compiled (rom_coupling_kernel.rotor_poses)."""
         if self._poses is None or self._poses[0] is not self.a:
-            p, n = self.ops.rotor_points_axes(self.a)
-            pts = self.offsets + np.einsum("kij,kj->ki", self.rotations, p)
-            axes = np.einsum("kij,kj->ki", self.rotations, n)
+            ops = self.ops
+            pts, axes = ck.rotor_poses(
+                self.a, ops.xt0, ops.Vt, self._pairs, self._load_local, self.rotations, self.offsets
+            )
             self._poses = (self.a, pts, axes)
         return self._poses[1], self._poses[2]
 
@@ -171,7 +180,11 @@ class RomArms(RomArmsNewton):
         return 4.0 * self.ops.mass
 
     def tip_displacements(self) -> np.ndarray:
-        return np.array([self.model.tip_displacements(a)[0] for a in self.a])
+        """(4, 3) m, arm frames; cached for the current a (logged and returned every step)."""
+        if self._tips is None or self._tips[0] is not self.a:
+            m = self.model
+            self._tips = (self.a, self.a @ m.tip_rows[:3].T + m.tip_constant[0])
+        return self._tips[1].copy()
 
     def positions(self) -> np.ndarray:
         """(4 n, 3) reconstructed nodal positions, hub frame (arm 1 first, as FemArms)."""
@@ -211,30 +224,6 @@ class RomArms(RomArmsNewton):
         )  # fmt: skip
         return ArmInertia(4 * ops.mass, s, G, q, h, N)
 
-    def _arm_inertia_reference(self, a: np.ndarray, v: np.ndarray, b: np.ndarray | None = None) -> ArmInertia:
-        """_arm_inertia in NumPy (the reference of the compiled kernel)."""
-        ops = self.ops
-        m, R, o = ops.mass, self.rotations, self.offsets
-        b = a if b is None else b
-        sa = np.einsum("kij,kj->ki", R, ops.S0 + a @ ops.B)  # (4, 3) R s_loc
-        sb = sa if b is a else np.einsum("kij,kj->ki", R, ops.S0 + b @ ops.B)
-        ea = (a @ ops.flat_e.T).reshape(4, 3, 3)
-        eb = ea if b is a else (b @ ops.flat_e.T).reshape(4, 3, 3)
-        Ca = (a @ ops.stacked_C).reshape(4, 9, self.r)  # a^T C_lm for every (l, m)
-        G_loc = ops.G0 + eb.transpose(0, 2, 1) + ea + np.einsum("knr,kr->kn", Ca, b).reshape(4, 3, 3)
-        N_loc = (v @ ops.flat_e.T).reshape(4, 3, 3).transpose(0, 2, 1) + np.einsum(
-            "knr,kr->kn", Ca, v
-        ).reshape(4, 3, 3)
-        q = np.einsum("kij,kj->ki", R, v @ ops.B)  # (4, 3)
-        RGR = np.einsum("kij,kjl,kml->im", R, G_loc, R)
-        RNR = np.einsum("kij,kjl,kml->im", R, N_loc, R)
-        h_loc = np.einsum("klm,alm->ak", LEVI_CIVITA, N_loc)
-        s_tot = m * o.sum(axis=0) + sa.sum(axis=0)
-        G = m * o.T @ o + o.T @ sb + sa.T @ o + RGR
-        h = cross(o, q).sum(axis=0) + np.einsum("kij,kj->i", R, h_loc)
-        N = o.T @ q + RNR
-        return ArmInertia(4 * m, s_tot, G, q.sum(axis=0), h, N)
-
     def inertia(self) -> ArmInertia:
         if self._inertia is None:
             self._inertia = self._arm_inertia(self.a, self.v)
@@ -255,23 +244,15 @@ class RomArms(RomArmsNewton):
     # ------------------------------------------------------------------ root wrench
     def _external_wrench(self, motion: HubMotion, thrusts, torques, inert: ArmInertia) -> np.ndarray:
         """(6,) resultant and moment about the hub origin of every external nodal load: the
-        uniform field, Euler, centrifugal and Coriolis (from the moments) and the rotor loads."""
+        uniform field, Euler, centrifugal and Coriolis (from the moments) and the rotor loads;
+        compiled (rom_coupling_kernel.external_wrench)."""
         b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
-        al = np.asarray(motion.angular_acceleration, float)
-        G, N = inert.second_moment, inert.velocity_moment
-        J = np.trace(G) * np.eye(3) - G
-        w = np.asarray(motion.angular_velocity, float)
-        Wx = hat(w)
-        W = np.empty(6)  # ArmInertia.velocity_loads (centrifugal, Coriolis), then the rest
-        W[:3] = -Wx @ (Wx @ inert.first_moment) - 2.0 * Wx @ inert.linear_momentum
-        W[3:] = -Wx @ (J @ w) - 2.0 * (w * np.trace(N) - N.T @ w)
-        W[:3] += inert.mass * b - cross(al, inert.first_moment)
-        W[3:] += cross(inert.first_moment, b) - J @ al
-        pts, axes = self.rotor_positions(), self.rotor_axes()
-        forces = np.asarray(thrusts, float)[:, None] * axes
-        W[:3] += forces.sum(axis=0)
-        W[3:] += (cross(pts, forces) + np.asarray(torques, float)[:, None] * axes).sum(axis=0)
-        return W
+        pts, axes = self._rotor_poses()
+        return ck.external_wrench(
+            b, np.asarray(motion.angular_acceleration, float), np.asarray(motion.angular_velocity, float),
+            float(inert.mass), inert.first_moment, inert.second_moment, inert.linear_momentum,
+            inert.velocity_moment, pts, axes, np.asarray(thrusts, float), np.asarray(torques, float),
+        )  # fmt: skip
 
     def _result(self, W: np.ndarray) -> ArmStepResult:
         return ArmStepResult(W[:3].copy(), W[3:].copy(), self.tip_displacements())

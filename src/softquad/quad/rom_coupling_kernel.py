@@ -162,3 +162,49 @@ def arm_loads(w, al, bvec, R, o, B, flat_e, flat_C, A0, h, coriolis):  # pragma:
         cs[k] = c
         Fs[k] = F
     return cs, Fs
+
+
+@numba.njit(cache=True)
+def rotor_poses(A, xt0, Vt, pairs, load_local, R, o):  # pragma: no cover - compiled
+    """(points (n_arms, 3), axes (n_arms, 3)), hub frame: RomArmOperators.rotor_points_axes
+    (the tip face's load-node centroid and its unit axis) placed by o_k + R_k."""
+    n_arms = A.shape[0]
+    k = xt0.shape[0]
+    m = load_local.shape[0]
+    pts = np.empty((n_arms, 3))
+    axes = np.empty((n_arms, 3))
+    for arm in range(n_arms):
+        xt = xt0 + np.dot(Vt, A[arm]).reshape(k, 3)
+        S = np.zeros(3)
+        for p in range(pairs.shape[0]):
+            for c in range(3):
+                S[c] += xt[pairs[p, 1], c] - xt[pairs[p, 0], c]
+        n = S / np.sqrt(S[0] * S[0] + S[1] * S[1] + S[2] * S[2])
+        mean = np.zeros(3)
+        for i in range(m):
+            mean += xt[load_local[i]]
+        mean /= m
+        pts[arm] = o[arm] + _rot(R[arm], mean)
+        axes[arm] = _rot(R[arm], n)
+    return pts, axes
+
+
+@numba.njit(cache=True)
+def external_wrench(b, al, w, mass, s, G, q, N, pts, axes, thrusts, torques):  # pragma: no cover
+    """(6,) RomArms._external_wrench_reference: the resultant and moment about the hub origin of
+    the uniform field b = g - a_O, Euler, centrifugal, Coriolis and rotor loads on the arms."""
+    J = -G.copy()
+    tr = G[0, 0] + G[1, 1] + G[2, 2]
+    for i in range(3):
+        J[i, i] += tr
+    trN = N[0, 0] + N[1, 1] + N[2, 2]
+    W = np.zeros(6)
+    W[:3] = -_cross(w, _cross(w, s)) - 2.0 * _cross(w, q)
+    W[3:] = -_cross(w, np.dot(J, w)) - 2.0 * (w * trN - np.dot(N.T, w))
+    W[:3] += mass * b - _cross(al, s)
+    W[3:] += _cross(s, b) - np.dot(J, al)
+    for i in range(pts.shape[0]):
+        f = thrusts[i] * axes[i]
+        W[:3] += f
+        W[3:] += _cross(pts[i], f) + torques[i] * axes[i]
+    return W

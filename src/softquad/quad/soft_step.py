@@ -37,6 +37,24 @@ class SoftStep:
         self.K_hub = spatial_inertia(rigid)
         self.J_O = rigid.inertia_about(np.zeros(3))
 
+    def warm_up(self) -> None:
+        """Call every kernel of a step once at the current state (no side effects): loading
+        numba's cached machine code costs a few hundred ms per process, a setup cost that
+        would otherwise land in the first control step."""
+        v = self.vehicle
+        s = v.state
+        R = quat_to_rotmat(s.quaternion)
+        thrusts, torques = v.rotor_loads()
+        arms = v.arms.inertia()
+        rho = self.composite_com(R, s.position, arms)
+        self.momentum(R, s.position, s.velocity, s.angular_velocity, arms, rho)
+        self.rotor_wrench(R, s.position, thrusts, torques, rho)
+        self.arm_frame_motion(R, s.angular_velocity, thrusts, torques)
+        v._integrate_hub(s.rotor_speeds, 1e-6, 1, np.zeros(3), np.zeros(3))
+        warm = getattr(v.arms, "warm_up", None)
+        if warm is not None:
+            warm()
+
     # ------------------------------------------------------------------ pieces
     def momentum(self, R, position, velocity, w, arms: ArmInertia, about) -> tuple[np.ndarray, np.ndarray]:
         A, b = self.momentum_map(R, position, arms, about)

@@ -109,6 +109,8 @@ class Quadrotor:
         self._soft_step = SoftStep(self)
         self._soft_model = self.model()  # soft arms: what the hub's RK4 needs (poses unused)
         self.state = self.hover_state(np.zeros(3), pressures=pressures)
+        if self.soft:
+            self._soft_step.warm_up()
 
     # ------------------------------------------------------------------ mass and geometry
     @property
