@@ -1,7 +1,7 @@
 """The compiled per-step kernels of the ROM arms against the NumPy code they replace.
 
-rom_coupling_kernel (moments, rigid rows, frame loads), rom_newton_kernel (tip loads, LU, the
-whole chord Newton loop) and the vehicle's fused rigid-frame quantities, on random states of
+rom_coupling_kernel (moments, rigid rows, frame loads), rom_newton_kernel (tip loads, the whole
+chord Newton loop) and the vehicle's fused rigid-frame quantities, on random states of
 the tiny test ROM (tests/test_quad_rom_arms.py's, from pytest's cache): they must agree to
 round-off (1e-10 of each quantity's size; the formulas are the same, only the order of the
 floating-point sums differs).
@@ -113,15 +113,31 @@ def test_tip_displacements_equal_the_models(arms):
     close(arms.tip_displacements(), np.array([arms.model.tip_displacements(a)[0] for a in arms.a]))
 
 
-def test_lu_solves_a_random_unsymmetric_system():
-    rng = np.random.default_rng(5)
-    A = rng.standard_normal((40, 40)) + 5 * np.eye(40)
-    A[[0, 3]] = A[[3, 0]]  # a pivot that must be swapped
-    A[0, 0] = 0.0
-    b = rng.standard_normal(40)
-    LU, piv = kern.lu_factor(A)
-    x = kern.lu_solve(LU, piv, b)
-    assert np.linalg.norm(A @ x - b) <= 1e-12 * np.linalg.norm(b)
+def test_coupling_matrix_equals_the_numpy_matrix(arms):
+    """blockdiag(M_r)/h^2 - U K^-1 U^T / h^2 with U the stacked rigid rows, K the locked inertia."""
+    from softquad.quad import vehicle_kernel as vk
+    from softquad.quad.coupling import locked_inertia, spatial_inertia
+
+    rng = random_state(arms, 10)
+    hub = random_hub(rng)
+    inert = arms._arm_inertia(arms.a, arms.v)
+    K = vk.locked_inertia(spatial_inertia(hub), inert.mass, inert.first_moment, inert.second_moment)
+    close(K, locked_inertia(hub, inert))
+    rows, h = arms._rigid_rows_all(arms.a), 0.002
+    U = np.vstack([rows[k].T for k in range(4)])
+    want = np.kron(np.eye(4), arms.ops.reduced_mass / h**2) - U @ np.linalg.solve(K, U.T) / h**2
+    close(ck.coupling_matrix(arms.ops.reduced_mass, h, rows, K), want)
+
+
+def test_kernel_arguments_equal_the_models(arms):
+    p = np.random.default_rng(11).uniform(0, 9e4, (4, 4))
+    pot, _ = arms._kernel_arguments(p)
+    for k in range(4):
+        want = arms.model.kernel_arguments(p[k])
+        got = (*pot[:-2], pot[-2][k], pot[-1])
+        assert len(got) == len(want)
+        for g, w in zip(got, want, strict=True):
+            assert np.array_equal(g, w)
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -27,8 +27,8 @@ import scipy.linalg as sla
 from softquad.errors import ConvergenceError
 from softquad.quad import rom_coupling_kernel as ck
 from softquad.quad import rom_newton_kernel as kern
+from softquad.quad import vehicle_kernel as vk
 from softquad.quad.arms import ArmInertia, HubMotion
-from softquad.quad.coupling import locked_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.rom_arm_ops import RomArmOperators
 from softquad.quad.rotation import cross, hat
@@ -56,6 +56,8 @@ class RomArmsNewton:
     refreshes: int
     _slow: np.ndarray | None
     _coupling: tuple | None
+    _kernel_constant: tuple | None
+    _hub_spatial: np.ndarray
     _length_scale: float
 
     def inertia(self) -> ArmInertia:
@@ -155,13 +157,17 @@ class RomArmsNewton:
         if h is not None:
             Mr = self.ops.reduced_mass / h**2
             shift = Mr
-            inert = np.kron(np.eye(4), Mr)
             if self.hub is not None:
+                # blockdiag(M_r) / h^2 - U K^-1 U^T / h^2, U the stacked rigid rows (4r, 6)
                 rows = self._rigid_rows_all(self.a)  # (4, 6, r)
-                U = rows.transpose(0, 2, 1).reshape(4 * self.r, 6)
-                K = locked_inertia(self.hub, self.inertia())
-                inert = inert - U @ np.linalg.solve(K, U.T) / h**2
+                inert_a = self.inertia()
+                K = vk.locked_inertia(
+                    self._hub_spatial, float(inert_a.mass), inert_a.first_moment, inert_a.second_moment
+                )
+                inert = ck.coupling_matrix(self.ops.reduced_mass, float(h), rows, K)
                 self._coupling = (rows, K)
+            else:
+                inert = np.kron(np.eye(4), Mr)
             rhs_const = (self.a + h * self.v).ravel()
             a = self.a + h * self.v
         else:
@@ -170,17 +176,22 @@ class RomArmsNewton:
 
     def _kernel_arguments(self, pressures: np.ndarray) -> tuple[tuple, tuple]:
         """(pot, tip) of rom_newton_kernel.residual: the potential's arrays with the four arms'
-        wall scales stacked, and the tip face's operators."""
-        pots = [self.model.kernel_arguments(p) for p in pressures]
-        scales = np.ascontiguousarray([q[-2] for q in pots], dtype=float)
-        ops = self.ops
-        tip = (
-            ops.xt0,
-            ops.Vt,
-            np.ascontiguousarray(ops.pairs_local, np.int64),
-            ops.load_local.astype(np.int64),
-        )
-        return (*pots[0][:-2], scales, pots[0][-1]), tip
+        wall scales stacked (ReducedModel.kernel_arguments' -p_c xi_t per arm), and the tip
+        face's operators; the constant arrays are gathered once."""
+        if self._kernel_constant is None:
+            ops = self.ops
+            pot = self.model.kernel_arguments(np.zeros(pressures.shape[1]))
+            pairs = np.ascontiguousarray(ops.pairs_local, np.int64)
+            tip = (ops.xt0, ops.Vt, pairs, np.ascontiguousarray(ops.load_local, np.int64))
+            self._kernel_constant = (pot[:-2], pot[-1], tip)
+        head, rest, tip = self._kernel_constant
+        walls = self.model._walls
+        if walls is None:
+            scales = np.zeros((len(pressures), 0))
+        else:
+            _, xi, cav, _, _ = walls
+            scales = np.ascontiguousarray(-np.asarray(pressures, float)[:, cav] * xi)
+        return (*head, scales, rest), tip
 
     def _solve(self, motion, thrusts, torques, pressures, h: float | None):
         """Static (h None) or one implicit Euler step of size h, all four arms; returns a1. The

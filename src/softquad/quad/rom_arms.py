@@ -51,6 +51,7 @@ from softquad.errors import ConvergenceError, SceneError
 from softquad.model.state import State
 from softquad.quad import rom_coupling_kernel as ck
 from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
+from softquad.quad.coupling import spatial_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.params import VehicleParams
 from softquad.quad.rom_arm_newton import RomArmsNewton
@@ -106,6 +107,8 @@ class RomArms(RomArmsNewton):
             [np.zeros(3) if p.offset_m is None else np.asarray(p.offset_m, float) for p in pl]
         )
         self.hub: MassProperties | None = None
+        self._hub_spatial = np.zeros((6, 6))  # spatial_inertia(hub), the constant part of K
+        self._kernel_constant: tuple | None = None  # the potential's constant kernel arguments
         self._pairs = np.ascontiguousarray(self.ops.pairs_local, np.int64)
         self._load_local = np.ascontiguousarray(self.ops.load_local, np.int64)
         self.iterations = 0  # Newton iterations and tangent refreshes so far (diagnostics)
@@ -134,6 +137,7 @@ class RomArms(RomArmsNewton):
     def couple_to_hub(self, hub: MassProperties | None) -> None:
         """Solve each step with the hub's six DOFs implicit (module docstring; as FemArms)."""
         self.hub = hub
+        self._hub_spatial = spatial_inertia(hub) if hub is not None else np.zeros((6, 6))
 
     def save_state(self) -> dict:
         s = {"a": self.a.copy(), "v": self.v.copy(), "time": self.time, "pressures": self.pressures.copy()}

@@ -11,7 +11,9 @@ NumPy calls per control step (operators: softquad.quad.rom_arm_ops, module docst
     q = sum_k R_k B^T v_k,  h = sum_k o_k x q_k + R_k eps : N_k,  N = sum_k o_k q_k^T + R_k N_k R_k^T;
 * rigid_rows_hub: RomArms._rigid_rows_hub for all arms, [R_k P_f ; [o_k] R_k P_f + R_k P_m(a_k)]
   with P_f = B^T, P_m = L0 + a_k . Leps;
-* arm_loads: RomArmsNewton._arm_loads, the frame loads c_k + F_k a per arm.
+* arm_loads: RomArmsNewton._arm_loads, the frame loads c_k + F_k a per arm;
+* coupling_matrix: the inertia and hub-coupling matrix of RomArmsNewton._prepare;
+* rotor_poses, external_wrench: RomArms' rotor points and axes, and the external root wrench.
 """
 
 from __future__ import annotations
@@ -19,9 +21,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["arm_moments", "rigid_rows_hub", "arm_loads"]
-
-_EPS = ((0, 1, 2, 1.0), (1, 2, 0, 1.0), (2, 0, 1, 1.0), (0, 2, 1, -1.0), (2, 1, 0, -1.0), (1, 0, 2, -1.0))
+__all__ = ["arm_moments", "coupling_matrix", "rigid_rows_hub", "arm_loads", "rotor_poses", "external_wrench"]
 
 
 @numba.njit(cache=True)
@@ -46,25 +46,40 @@ def _cross(a, b):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _quad_forms(C9, a, b):  # pragma: no cover - compiled
-    """(3, 3): a^T C_lm b for the nine (l, m)."""
+def _moments_local(C9, flat_e, S0, B, a, b, v, Gk, Nk, sa, sb, qv):  # pragma: no cover - compiled
+    """Arm-frame moments of one arm, in place: G_k += e(b)^T + e(a) + a^T C_lm b,
+    N_k += e(v)^T + a^T C_lm v, and sa = S0 + B^T a, sb = S0 + B^T b, qv = B^T v."""
     r = a.shape[0]
-    out = np.zeros((3, 3))
+    for c in range(3):
+        sa[c], sb[c], qv[c] = S0[c], S0[c], 0.0
+    for i in range(r):
+        for c in range(3):
+            sa[c] += a[i] * B[i, c]
+            sb[c] += b[i] * B[i, c]
+            qv[c] += v[i] * B[i, c]
     for n in range(9):
-        s = 0.0
+        l, m = n // 3, n % 3
+        ea = 0.0
+        eb = 0.0
+        ev = 0.0
         for i in range(r):
-            if a[i] != 0.0:
-                t = 0.0
-                for j in range(r):
-                    t += C9[n, i, j] * b[j]
-                s += a[i] * t
-        out[n // 3, n % 3] = s
-    return out
-
-
-@numba.njit(cache=True)
-def _e_of(flat_e, a):  # pragma: no cover - compiled
-    return np.dot(flat_e, a).reshape(3, 3)
+            ea += flat_e[n, i] * a[i]
+            eb += flat_e[n, i] * b[i]
+            ev += flat_e[n, i] * v[i]
+        qb = 0.0
+        qvv = 0.0
+        for i in range(r):
+            tb = 0.0
+            tv = 0.0
+            for j in range(r):
+                tb += C9[n, i, j] * b[j]
+                tv += C9[n, i, j] * v[j]
+            qb += a[i] * tb
+            qvv += a[i] * tv
+        Gk[l, m] += ea + qb
+        Gk[m, l] += eb
+        Nk[l, m] += qvv
+        Nk[m, l] += ev
 
 
 @numba.njit(cache=True)
@@ -77,31 +92,53 @@ def arm_moments(A, Vel, Bsec, R, o, m, S0, B, flat_e, C9, G0):  # pragma: no cov
     q = np.zeros(3)
     h = np.zeros(3)
     N = np.zeros((3, 3))
+    Gk = np.empty((3, 3))
+    Nk = np.empty((3, 3))
+    sl, sbl, ql = np.empty(3), np.empty(3), np.empty(3)
     for k in range(n_arms):
-        a, b, v = A[k], Bsec[k], Vel[k]
         Rk, ok = R[k], o[k]
-        sa = _rot(Rk, S0 + np.dot(a, B))
-        sb = _rot(Rk, S0 + np.dot(b, B))
-        ea = _e_of(flat_e, a)
-        eb = _e_of(flat_e, b)
-        Gk = G0 + eb.T + ea + _quad_forms(C9, a, b)
-        Nk = _e_of(flat_e, v).T + _quad_forms(C9, a, v)
-        qk = _rot(Rk, np.dot(v, B))
-        RG = np.dot(np.dot(Rk, Gk), Rk.T)
-        RN = np.dot(np.dot(Rk, Nk), Rk.T)
-        hl = np.zeros(3)
-        for i, j, l, sign in _EPS:
-            hl[i] += sign * Nk[j, l]
-        s += m * ok + sa
+        Gk[:, :] = G0
+        Nk[:, :] = 0.0
+        _moments_local(C9, flat_e, S0, B, A[k], Bsec[k], Vel[k], Gk, Nk, sl, sbl, ql)
+        sa = _rot(Rk, sl)
+        sb = _rot(Rk, sbl)
+        qk = _rot(Rk, ql)
+        hl = np.array([Nk[1, 2] - Nk[2, 1], Nk[2, 0] - Nk[0, 2], Nk[0, 1] - Nk[1, 0]])  # eps : N_k
         oq = _cross(ok, qk)
         Rh = _rot(Rk, hl)
         for i in range(3):
+            s[i] += m * ok[i] + sa[i]
             q[i] += qk[i]
             h[i] += oq[i] + Rh[i]
             for j in range(3):
-                G[i, j] += m * ok[i] * ok[j] + ok[i] * sb[j] + sa[i] * ok[j] + RG[i, j]
-                N[i, j] += ok[i] * qk[j] + RN[i, j]
+                rg = 0.0
+                rn = 0.0
+                for c in range(3):
+                    for d in range(3):
+                        rg += Rk[i, c] * Gk[c, d] * Rk[j, d]
+                        rn += Rk[i, c] * Nk[c, d] * Rk[j, d]
+                G[i, j] += m * ok[i] * ok[j] + ok[i] * sb[j] + sa[i] * ok[j] + rg
+                N[i, j] += ok[i] * qk[j] + rn
     return s, G, q, h, N
+
+
+@numba.njit(cache=True)
+def coupling_matrix(Mr, h, rows, K):  # pragma: no cover - compiled
+    """(4r, 4r) I = blockdiag(M_r) / h^2 - U K^-1 U^T / h^2 of RomArmsNewton._prepare, with
+    U the stacked rigid rows (rows[k].T) and K the locked inertia."""
+    n_arms, _, r = rows.shape
+    n = n_arms * r
+    U = np.empty((n, 6))
+    for k in range(n_arms):
+        for c in range(r):
+            for i in range(6):
+                U[k * r + c, i] = rows[k, i, c]
+    X = np.linalg.solve(K, np.ascontiguousarray(U.T))  # (6, n)
+    out = -np.dot(U, X) / h**2
+    Mh = Mr / h**2
+    for k in range(n_arms):
+        out[k * r : (k + 1) * r, k * r : (k + 1) * r] += Mh
+    return out
 
 
 @numba.njit(cache=True)

@@ -13,8 +13,8 @@ calls, the stacked tip loads and the line search's NumPy calls, which measured m
 control step. The costly tangent refresh (elastic tangent, pressure stiffness, rotor-load
 Jacobian) stays in Python: the loop returns REFRESH with the iterate, the caller refreshes the
 kept matrix and calls again, and the loop resumes where it stopped (it recomputes R at that
-iterate, which gives the same numbers). The dense LU (partial pivoting, as LAPACK getrf) is
-written out: numba exposes no factor-once, solve-many LU.
+iterate, which gives the same numbers). The Newton matrix (4r x 4r, not symmetric) is inverted
+once per entry (LAPACK getrf + getri through numba) and each direction is one product.
 """
 
 from __future__ import annotations
@@ -32,52 +32,6 @@ CONVERGED, REFRESH, FAILED, EXHAUSTED, START_INVERTED = 0, 1, 2, 3, 4
 @numba.njit(cache=True)
 def _norm(v):  # pragma: no cover - compiled
     return np.sqrt(np.dot(v, v))
-
-
-@numba.njit(cache=True)
-def lu_factor(A):  # pragma: no cover - compiled
-    """(LU, piv) of A with row pivoting on the largest |entry| (getrf's choice)."""
-    n = A.shape[0]
-    LU = A.copy()
-    piv = np.arange(n)
-    for j in range(n):
-        p = j
-        big = abs(LU[j, j])
-        for i in range(j + 1, n):
-            if abs(LU[i, j]) > big:
-                big, p = abs(LU[i, j]), i
-        if p != j:
-            for c in range(n):
-                LU[j, c], LU[p, c] = LU[p, c], LU[j, c]
-            piv[j], piv[p] = piv[p], piv[j]
-        d = LU[j, j]
-        if d != 0.0:
-            for i in range(j + 1, n):
-                LU[i, j] /= d
-                f = LU[i, j]
-                if f != 0.0:
-                    for c in range(j + 1, n):
-                        LU[i, c] -= f * LU[j, c]
-    return LU, piv
-
-
-@numba.njit(cache=True)
-def lu_solve(LU, piv, b):  # pragma: no cover - compiled
-    n = LU.shape[0]
-    x = np.empty(n)
-    for i in range(n):
-        x[i] = b[piv[i]]
-    for i in range(n):
-        s = x[i]
-        for c in range(i):
-            s -= LU[i, c] * x[c]
-        x[i] = s
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for c in range(i + 1, n):
-            s -= LU[i, c] * x[c]
-        x[i] = s / LU[i, i]
-    return x
 
 
 @numba.njit(cache=True)
@@ -171,14 +125,14 @@ def newton_loop(
         J[k * r : (k + 1) * r, k * r : (k + 1) * r] = slow[k] - Fs[k]
     if has_inert:
         J += inert
-    LU, piv = lu_factor(J)
+    Jinv = np.linalg.inv(J)  # LAPACK getrf + getri: one factorisation, cheap solves
     rn = _norm(res)
     iterations = 0
     for p in range(passes_left):
         if rn <= tol:
             return CONVERGED, a, tol, rn, fresh, p, iterations
         iterations += 1
-        d = -lu_solve(LU, piv, res).reshape(n_arms, r)
+        d = -np.dot(Jinv, res).reshape(n_arms, r)
         if np.abs(d).max() <= 1e-12 * length_scale:  # at round-off
             return CONVERGED, a + d, tol, rn, fresh, p + 1, iterations
         # the frozen-load line search (RomArmsNewton._line_search)

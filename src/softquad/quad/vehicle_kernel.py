@@ -19,6 +19,7 @@ __all__ = [
     "composite_com",
     "rotor_wrench_world",
     "rigid_frame_acceleration",
+    "locked_inertia",
     "rk4_step",
 ]
 
@@ -106,6 +107,19 @@ def rotor_wrench_world(R, position, hub_com, points, axes, thrusts, torques, abo
 
 
 @numba.njit(cache=True)
+def locked_inertia(K_hub, m_a, s, G):  # pragma: no cover - compiled
+    """(6, 6) coupling.locked_inertia with K_hub = spatial_inertia(hub)."""
+    K = K_hub.copy()
+    Sh = _hat(s)
+    for i in range(3):
+        K[i, i] += m_a
+    K[:3, 3:] -= Sh
+    K[3:, :3] += Sh
+    K[3:, 3:] += _inertia_about_origin(G)
+    return K
+
+
+@numba.njit(cache=True)
 def rigid_frame_acceleration(
     K_hub, m_h, c_h, J_O, m_a, s, G, q, N, w, points, axes, thrusts, torques, g_hub
 ):  # pragma: no cover - compiled
@@ -123,14 +137,7 @@ def rigid_frame_acceleration(
     W[3:] += -_cross(w, _mv(J_a, w)) - 2.0 * (w * trN - _mv(N.T, w))
     W[:3] -= m_h * _cross(w, _cross(w, c_h))
     W[3:] -= _cross(w, _mv(J_O, w))
-    K = K_hub.copy()
-    Sh = _hat(s)
-    for i in range(3):
-        K[i, i] += m_a
-    K[:3, 3:] -= Sh
-    K[3:, :3] += Sh
-    K[3:, 3:] += J_a
-    A = np.linalg.solve(K, W)
+    A = np.linalg.solve(locked_inertia(K_hub, m_a, s, G), W)
     A[:3] += g_hub
     return A
 
