@@ -129,6 +129,27 @@ def test_coupling_matrix_equals_the_numpy_matrix(arms):
     close(ck.coupling_matrix(arms.ops.reduced_mass, h, rows, K), want)
 
 
+@pytest.mark.parametrize("coupled", [True, False])
+def test_held_wrench_equals_the_numpy_one(params, arms, coupled):
+    from softquad.quad import rom_step_kernel as rsk
+
+    rng = random_state(arms, 12)
+    arms.couple_to_hub(random_hub(rng) if coupled else None)
+    thrusts, torques = hover_loads(params)
+    h = 0.002
+    arms._prepare(random_motion(rng), thrusts, torques, np.zeros((4, 4)), h)  # sets the rows, K at a0
+    a0, v0 = arms.a.copy(), arms.v.copy()
+    a1 = a0 + h * v0 + 1e-4 * arms._length_scale * rng.standard_normal(a0.shape)
+    rows0, K = arms._coupling if coupled else (np.zeros((4, 6, arms.r)), np.eye(6))
+    ops = arms.ops
+    got = rsk.held_wrench(
+        a1, a0, a1 - a0 - h * v0, h, rows0, K, coupled, arms._arm_inertia(a0, v0).first_moment,
+        arms.rotations, arms.offsets, ops.B, ops.L0, ops.Leps, ops.mass, ops.S0, ops.flat_e, ops.C9, ops.G0,
+    )  # fmt: skip
+    close(got, ref.held_wrench_reference(arms, a1, a0, v0, h))
+    arms.couple_to_hub(None)
+
+
 def test_kernel_arguments_equal_the_models(arms):
     p = np.random.default_rng(11).uniform(0, 9e4, (4, 4))
     pot, _ = arms._kernel_arguments(p)

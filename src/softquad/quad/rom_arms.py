@@ -50,13 +50,14 @@ from softquad.arm.scene import quad_placements
 from softquad.errors import ConvergenceError, SceneError
 from softquad.model.state import State
 from softquad.quad import rom_coupling_kernel as ck
+from softquad.quad import rom_step_kernel as rsk
 from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
 from softquad.quad.coupling import spatial_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.params import VehicleParams
 from softquad.quad.rom_arm_newton import RomArmsNewton
 from softquad.quad.rom_arm_ops import RomArmOperators, flight_reduced_model
-from softquad.quad.rotation import cross, hat
+from softquad.quad.rotation import hat
 from softquad.reduced.model_file import ReducedModelFile
 
 __all__ = ["RomArms"]
@@ -312,16 +313,12 @@ class RomArms(RomArmsNewton):
         old = self.inertia()
         a1 = self._solve(motion, thrusts, torques, p, h)
         d = a1 - a0 - h * v0
-        held = -np.einsum("kir,kr->i", self._rigid_rows_all(a1), d) / h**2
-        if self.hub is not None:
-            assert self._coupling is not None  # (rows at a0, K) of this step's _prepare
-            rows0, K = self._coupling
-            A_rel = -np.linalg.solve(K, np.einsum("kir,kr->i", rows0, d)) / h**2
-            new = self._arm_inertia(a1, np.zeros_like(a1), a0)  # cross moment x_new, x_old
-            lin, ang = A_rel[:3], A_rel[3:]
-            Gno = new.second_moment
-            held[:3] -= new.mass * lin + cross(ang, old.first_moment)
-            held[3:] -= cross(new.first_moment, lin) + ang * np.trace(Gno) - Gno.T @ ang
+        rows0, K = self._coupling if self.hub is not None else (np.zeros((4, 6, self.r)), np.eye(6))
+        ops = self.ops
+        held = rsk.held_wrench(
+            a1, a0, d, float(h), rows0, K, self.hub is not None, old.first_moment, self.rotations,
+            self.offsets, ops.B, ops.L0, ops.Leps, ops.mass, ops.S0, ops.flat_e, ops.C9, ops.G0,
+        )  # fmt: skip
         self.a, self.v = a1, (a1 - a0) / h
         self._inertia = None
         return held

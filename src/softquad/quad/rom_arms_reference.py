@@ -8,13 +8,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from softquad.quad.arms import ArmInertia, HubMotion
+from softquad.quad.coupling import locked_inertia
 from softquad.quad.rom_arm_ops import LEVI_CIVITA
 from softquad.quad.rotation import cross, hat
 
 if TYPE_CHECKING:
     from softquad.quad.rom_arms import RomArms
 
-__all__ = ["arm_inertia_reference", "external_wrench_reference", "rotor_poses_reference"]
+__all__ = [
+    "arm_inertia_reference",
+    "external_wrench_reference",
+    "rotor_poses_reference",
+    "held_wrench_reference",
+]
 
 
 def arm_inertia_reference(
@@ -71,3 +77,24 @@ def rotor_poses_reference(arms: RomArms) -> tuple[np.ndarray, np.ndarray]:
     p, n = arms.ops.rotor_points_axes(arms.a)
     pts = arms.offsets + np.einsum("kij,kj->ki", arms.rotations, p)
     return pts, np.einsum("kij,kj->ki", arms.rotations, n)
+
+
+def held_wrench_reference(
+    arms: RomArms, a1: np.ndarray, a0: np.ndarray, v0: np.ndarray, h: float
+) -> np.ndarray:
+    """The held (inertia + coupling) part of RomArms._implicit_step's root wrench in NumPy, for
+    the step a0 -> a1 (hub coupling with the rows and K of arms._coupling, old moments at a0)."""
+    d = a1 - a0 - h * v0
+    held = np.zeros(6)
+    for k in range(4):
+        held -= arms._rigid_rows_hub(k, a1[k]) @ d[k] / h**2
+    if arms.hub is not None:
+        old = arm_inertia_reference(arms, a0, v0)
+        U_T_d = sum(arms._rigid_rows_hub(k, a0[k]) @ d[k] for k in range(4))
+        A_rel = -np.linalg.solve(locked_inertia(arms.hub, old), U_T_d) / h**2
+        new = arm_inertia_reference(arms, a1, np.zeros_like(a1), a0)  # cross moment x_new, x_old
+        lin, ang = A_rel[:3], A_rel[3:]
+        Gno = new.second_moment
+        held[:3] -= new.mass * lin + cross(ang, old.first_moment)
+        held[3:] -= cross(new.first_moment, lin) + ang * np.trace(Gno) - Gno.T @ ang
+    return held
