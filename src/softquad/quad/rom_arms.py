@@ -51,6 +51,7 @@ from softquad.errors import ConvergenceError, SceneError
 from softquad.model.state import State
 from softquad.quad import rom_coupling_kernel as ck
 from softquad.quad import rom_step_kernel as rsk
+from softquad.quad import vehicle_kernel as vk
 from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
 from softquad.quad.coupling import spatial_inertia
 from softquad.quad.mass import MassProperties
@@ -131,8 +132,16 @@ class RomArms(RomArmsNewton):
         self._tips: tuple | None = None  # (a, tip displacements at a)
 
     def warm_up(self) -> None:
-        """Load the compiled kernels of a step that a settle does not call (SoftStep.warm_up)."""
-        self._rigid_rows_all(self.a)
+        """Load the compiled kernels of a step that a settle does not call (SoftStep.warm_up);
+        pure calls on the current state, nothing is kept."""
+        ops, a = self.ops, self.a
+        rows = self._rigid_rows_all(a)
+        K = vk.locked_inertia(np.eye(6), 1.0, np.zeros(3), np.zeros((3, 3)))
+        ck.coupling_matrix(ops.reduced_mass, 1e-3, rows, K)
+        rsk.held_wrench(
+            a, a, np.zeros_like(a), 1e-3, rows, K, True, np.zeros(3), self.rotations, self.offsets,
+            ops.B, ops.L0, ops.Leps, ops.mass, ops.S0, ops.flat_e, ops.C9, ops.G0,
+        )  # fmt: skip
         self.tip_displacements()
 
     def couple_to_hub(self, hub: MassProperties | None) -> None:
