@@ -284,3 +284,29 @@ def test_rk4_kernel_equals_dynamics_rk4_step(apply_rotor_loads):
     )  # fmt: skip
     assert ok
     close(got, want)
+
+
+def test_exchange_impulse_kernel_equals_the_coupling_version(params, arms):
+    """The compiled end of a soft step against the former NumPy one (coupling.py), on a vehicle
+    carrying the ROM arms in a random state."""
+    from softquad.quad.soft_step import SoftStep
+
+    class Vehicle:  # what SoftStep reads of a Quadrotor
+        pass
+
+    rng = random_state(arms, 13)
+    v = Vehicle()
+    v.rigid, v.arms, v.gravity = random_hub(rng), arms, np.array([0.0, 0.0, -9.81])
+    v.total_mass = v.rigid.mass + arms.mass_kg()
+    step = SoftStep(v)
+    x = np.concatenate(
+        [rng.normal(0, 1, 6), [1.0, 0.1, -0.2, 0.3], rng.normal(0, 2, 3), rng.uniform(800, 1500, 4)]
+    )
+    x[6:10] /= np.linalg.norm(x[6:10])
+    thrusts, torques = rng.uniform(1, 4, 4), rng.normal(0, 0.05, 4)
+    rho, P0, L0, F0, M0 = rng.normal(0, 1, (5, 3))
+    args = (0.002, thrusts, torques, rho, P0, L0, F0, M0)
+    got, want = step._exchange_impulse(x.copy(), *args), step._exchange_impulse_reference(x.copy(), *args)
+    for part in (slice(0, 3), slice(3, 6), slice(10, 13)):  # position, velocity, angular velocity
+        close(got[part], want[part])
+    assert np.array_equal(got[6:10], x[6:10]) and np.array_equal(got[13:], x[13:])

@@ -131,7 +131,8 @@ def fly(
         rows["position_error_m"].append(float(np.linalg.norm(out.position_error_m)))
         rows["attitude_error_deg"].append(np.degrees(rotation_angle(out.desired_rotation, s.rotation)))
         rows["saturated"].append(alloc.saturated)
-        delivered = ctrl.delivered(alloc.thrusts_n)
+        # The morphing mixer's wrench is already that of the current poses (the same matrix).
+        delivered = alloc.wrench if ctrl.mixer.name == "morphing" else ctrl.delivered(alloc.thrusts_n)
         rows["lateral_force_n"].append(float(np.linalg.norm(delivered[:2])))
         rows["moment_error_nm"].append(float(np.linalg.norm(delivered[3:] - out.moment_nm)))
         rows["allocation_residual"].append(float(np.linalg.norm(alloc.residual)))

@@ -14,8 +14,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from softquad.quad import coupling
 from softquad.quad import vehicle_kernel as vk
 from softquad.quad.arms import ArmInertia, HubMotion
+from softquad.quad.coupling import Pose
 from softquad.quad.dynamics import P, Q, V, W
 from softquad.quad.rotation import cross, quat_to_rotmat
 
@@ -29,12 +31,10 @@ class SoftStep:
     """The soft step of one Quadrotor (its constant hub quantities computed once)."""
 
     def __init__(self, vehicle: Quadrotor):
-        from softquad.quad.coupling import spatial_inertia
-
         self.vehicle = vehicle
         rigid = vehicle.rigid
         self.m_h, self.c_h, self.J_h = float(rigid.mass), rigid.com.copy(), rigid.inertia.copy()
-        self.K_hub = spatial_inertia(rigid)
+        self.K_hub = coupling.spatial_inertia(rigid)
         self.J_O = rigid.inertia_about(np.zeros(3))
 
     def warm_up(self) -> None:
@@ -47,8 +47,9 @@ class SoftStep:
         thrusts, torques = v.rotor_loads()
         arms = v.arms.inertia()
         rho = self.composite_com(R, s.position, arms)
-        self.momentum(R, s.position, s.velocity, s.angular_velocity, arms, rho)
-        self.rotor_wrench(R, s.position, thrusts, torques, rho)
+        P0, L0 = self.momentum(R, s.position, s.velocity, s.angular_velocity, arms, rho)
+        F0, M0 = self.rotor_wrench(R, s.position, thrusts, torques, rho)
+        self._exchange_impulse(s.vector(), 1e-6, thrusts, torques, rho, P0, L0, F0, M0)
         self.arm_frame_motion(R, s.angular_velocity, thrusts, torques)
         v._integrate_hub(s.rotor_speeds, 1e-6, 1, np.zeros(3), np.zeros(3))
         warm = getattr(v.arms, "warm_up", None)
@@ -108,19 +109,30 @@ class SoftStep:
         return x
 
     def _exchange_impulse(self, x, dt, thrusts, torques, rho, P0, L0, F0, M0) -> np.ndarray:
-        """Quadrotor's momentum-consistent end of a soft step (vehicle module docstring)."""
+        """Quadrotor's momentum-consistent end of a soft step (vehicle module docstring),
+        compiled (vehicle_kernel.exchange_impulse; _exchange_impulse_reference in NumPy)."""
+        v = self.vehicle
+        arms1 = v.arms.inertia()
+        return vk.exchange_impulse(
+            x, float(dt), thrusts, torques, rho, P0, L0, F0, M0, float(v.total_mass), v.gravity, self.m_h,
+            self.c_h, self.J_h, float(arms1.mass), arms1.first_moment, arms1.second_moment,
+            arms1.linear_momentum, arms1.angular_momentum, v.arms.rotor_positions(), v.arms.rotor_axes(),
+        )  # fmt: skip
+
+    def _exchange_impulse_reference(self, x, dt, thrusts, torques, rho, P0, L0, F0, M0) -> np.ndarray:
+        """_exchange_impulse in NumPy with softquad.quad.coupling (the vehicle's former code)."""
         v = self.vehicle
         R1 = quat_to_rotmat(x[Q])
         arms1 = v.arms.inertia()
         m = v.total_mass
         weight = m * v.gravity
-        F1, _ = self.rotor_wrench(R1, x[P], thrusts, torques, rho)
+        pts, axes = v.arms.rotor_positions(), v.arms.rotor_axes()
+        F1, _ = coupling.rotor_wrench_world(Pose(x[P], R1), v.rigid.com, pts, axes, thrusts, torques, rho)
         P1 = P0 + dt * (weight + 0.5 * (F0 + F1))
         c_target = rho + 0.5 * dt * (P0 + P1) / m
-        x[P] += c_target - self.composite_com(R1, x[P], arms1)
-        _, M1 = self.rotor_wrench(R1, x[P], thrusts, torques, rho)
+        x[P] += c_target - coupling.composite_com(Pose(x[P], R1), v.rigid, arms1)
+        pose1 = Pose(x[P], R1)
+        _, M1 = coupling.rotor_wrench_world(pose1, v.rigid.com, pts, axes, thrusts, torques, rho)
         L1 = L0 + dt * (0.5 * (M0 + M1) + 0.5 * cross(c_target - rho, weight))
-        A, b = self.momentum_map(R1, x[P], arms1, rho)
-        y = np.linalg.solve(A, np.concatenate([P1, L1]) - b)
-        x[V], x[W] = y[:3], y[3:]
+        x[V], x[W] = coupling.solve_hub_velocity(P1, L1, pose1, v.rigid, arms1, rho)
         return x

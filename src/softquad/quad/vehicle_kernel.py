@@ -21,6 +21,7 @@ __all__ = [
     "rigid_frame_acceleration",
     "locked_inertia",
     "rk4_step",
+    "exchange_impulse",
 ]
 
 
@@ -143,15 +144,49 @@ def rigid_frame_acceleration(
 
 
 @numba.njit(cache=True)
+def _rotmat(q):  # pragma: no cover - compiled
+    """rotation.quat_to_rotmat."""
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    return R
+
+
+@numba.njit(cache=True)
+def exchange_impulse(
+    x, dt, thrusts, torques, rho, P0, L0, F0, M0, m_total, gravity, m_h, c_h, J_h, m_a, s, G, q, hm,
+    points, axes,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Quadrotor's momentum-consistent end of a soft step (vehicle module docstring) on the
+    state vector x (changed in place and returned): the composite com moves by
+    dt (P0 + P1) / (2 m) and the hub velocity makes the total momentum (P1, L1)."""
+    R1 = _rotmat(x[6:10])
+    weight = m_total * gravity
+    F1, _ = rotor_wrench_world(R1, x[0:3], c_h, points, axes, thrusts, torques, rho)
+    P1 = P0 + dt * (weight + 0.5 * (F0 + F1))
+    c_target = rho + 0.5 * dt * (P0 + P1) / m_total
+    x[0:3] += c_target - composite_com(R1, x[0:3], m_h, c_h, m_a, s)
+    _, M1 = rotor_wrench_world(R1, x[0:3], c_h, points, axes, thrusts, torques, rho)
+    L1 = L0 + dt * (0.5 * (M0 + M1) + 0.5 * _cross(c_target - rho, weight))
+    A, b = momentum_map(R1, x[0:3], m_h, c_h, J_h, m_a, s, G, q, hm, rho)
+    rhs = np.empty(6)
+    rhs[:3] = P1
+    rhs[3:] = L1
+    y = np.linalg.solve(A, rhs - b)
+    x[3:6] = y[:3]
+    x[10:13] = y[3:]
+    return x
+
+
+@numba.njit(cache=True)
 def _derivative(
     x, cmd, mass, J, J_inv, gravity, wpt, k_t, apply_rotor, tau, f_extra, t_extra
 ):  # pragma: no cover - compiled
     """dynamics.state_derivative (extra wrench always given: zeros for none)."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
-    R[1, 0], R[1, 1], R[1, 2] = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
-    R[2, 0], R[2, 1], R[2, 2] = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    R = _rotmat(x[6:10])
     speeds = x[13:]
     force = f_extra.copy()
     torque = t_extra.copy()
