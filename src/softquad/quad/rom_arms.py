@@ -322,10 +322,12 @@ class RomArms(RomArmsNewton):
         old = self.inertia()
         a1 = self._solve(motion, thrusts, torques, p, h)
         d = a1 - a0 - h * v0
-        rows0, K = self._coupling if self.hub is not None else (np.zeros((4, 6, self.r)), np.eye(6))
+        rows0, K, coupled = np.zeros((4, 6, self.r)), np.eye(6), False
+        if self.hub is not None and self._coupling is not None:  # (rows at a0, K) of _prepare
+            (rows0, K), coupled = self._coupling, True
         ops = self.ops
         held = rsk.held_wrench(
-            a1, a0, d, float(h), rows0, K, self.hub is not None, old.first_moment, self.rotations,
+            a1, a0, d, float(h), rows0, K, coupled, old.first_moment, self.rotations,
             self.offsets, ops.B, ops.L0, ops.Leps, ops.mass, ops.S0, ops.flat_e, ops.C9, ops.G0,
         )  # fmt: skip
         self.a, self.v = a1, (a1 - a0) / h
