@@ -310,3 +310,52 @@ def test_exchange_impulse_kernel_equals_the_coupling_version(params, arms):
     for part in (slice(0, 3), slice(3, 6), slice(10, 13)):  # position, velocity, angular velocity
         close(got[part], want[part])
     assert np.array_equal(got[6:10], x[6:10]) and np.array_equal(got[13:], x[13:])
+
+
+class NumpyRomArms(RomArms):
+    """RomArms on the NumPy reference of every compiled piece (the code before the kernels)."""
+
+    def _solve(self, *args):
+        return self._solve_reference(*args)
+
+    def _arm_loads(self, motion, h):
+        return self._arm_loads_reference(motion, h)
+
+    def _arm_inertia(self, a, v, b=None):
+        return ref.arm_inertia_reference(self, a, v, b)
+
+    def _external_wrench(self, motion, thrusts, torques, inert):
+        return ref.external_wrench_reference(self, motion, thrusts, torques, inert)
+
+    def _rotor_poses(self):
+        return ref.rotor_poses_reference(self)
+
+
+@pytest.mark.parametrize("arm_every", [1, 5])
+def test_morphing_flight_on_compiled_arms_equals_the_numpy_arms(params, request, arm_every):
+    """hover-morphing, 30 control steps (with the pressures ramping), arms stepped every
+    arm_every steps: the compiled arms and the NumPy ones give the same flight to round-off."""
+    from softquad.quad.flight import fly
+    from softquad.quad.scenario import load_scenario
+    from softquad.quad.vehicle import Quadrotor
+
+    root = request.config.cache.mkdir("softquad_tiny_flight_rom")
+    rom = cached_arm_rom(root, "tiny", 1, training=TEST_TRAINING, build=TEST_BUILD, show_progress=False)
+    scenario = load_scenario("hover-morphing")
+    logs = []
+    for cls in (RomArms, NumpyRomArms):
+        p0 = scenario.pressure(0.0)
+        vehicle = Quadrotor(params, cls(params, level="tiny", rom=rom, arm_every=arm_every), "momentum", p0)
+        logs.append(fly(vehicle, scenario.trajectory, 0.06, "morphing", scenario.pressure))
+    fast, slow = logs
+    assert np.abs(slow.cavity_pressures_pa[-1] - slow.cavity_pressures_pa[0]).max() > 0  # morphing
+    assert np.abs(slow.tip_displacements_m).max() > 1e-3  # deflected arms (m)
+    for name in (
+        "position_m",
+        "quaternion",
+        "tip_displacements_m",
+        "rotor_positions_m",
+        "rotor_speeds_rad_s",
+    ):
+        close(getattr(fast, name), getattr(slow, name))
+    assert np.abs(fast.velocity_m_s - slow.velocity_m_s).max() < 1e-12  # m/s (hover: ~1e-5 m/s)
