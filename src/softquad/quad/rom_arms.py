@@ -22,7 +22,7 @@ with g_int the ECSW elastic + pressure gradient (ReducedModel.potential). The la
 the hub coupling of FemArms (couple_to_hub): the hub's reaction to the arms' own acceleration,
 implicit, with U = Phi^T M B(x_old) (4r x 6, from RomArmOperators.rigid_rows) and K the locked
 inertia. The Newton matrix, H + M_r/h^2 - df/da - U K^-1 U^T/h^2, is not symmetric (follower
-loads, Euler, Coriolis): it is solved by a dense LU (4r unknowns). The elastic and pressure
+loads, Euler, Coriolis): it is inverted once per step (4r unknowns). The elastic and pressure
 tangent H (the costly part, ~7 ms per arm) and the rotor-load Jacobian are kept between steps
 (chord Newton) and refreshed when |R| contracts by less than `contraction` per iteration;
 the cheap parts (mass, frame terms, coupling) are rebuilt every step (the solver:
@@ -38,6 +38,13 @@ there: for the reconstructed field their resultants vanish identically.
 linearly from the last solution to the new one over the following N steps (velocity
 (a_new - a_old) / (N dt), consistent with the positions); the external part of the root
 wrench is re-evaluated every step, the inertia and coupling part of the block is held.
+
+Cost. Everything a control step computes is compiled (numba): the Newton loop
+(softquad.quad.rom_newton_kernel), the moments, rigid rows, frame loads, coupling matrix,
+rotor poses and external wrench (softquad.quad.rom_coupling_kernel), the held wrench
+(softquad.quad.rom_step_kernel); only the rare tangent refresh runs in NumPy. The NumPy
+versions are kept as the reference (_solve_reference, _arm_loads_reference,
+softquad.quad.rom_arms_reference) and tested equal to round-off.
 """
 
 from __future__ import annotations

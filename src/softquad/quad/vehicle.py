@@ -25,6 +25,10 @@ Soft arms (``arms.carries_rotor_loads``): staggered coupling with a consistent i
    vehicle conserves momentum to round-off. ``coupling="staggered"`` skips this step and keeps
    the plain first-order splitting.
 
+The soft step's hub quantities (momenta, rotor wrench, rigid-frame acceleration, RK4, the
+exchange) are computed by compiled kernels (softquad.quad.soft_step, vehicle_kernel) with the
+formulas of softquad.quad.coupling and softquad.quad.dynamics, which stay the reference.
+
 The controller sees the vehicle as a rigid body with the nominal (rest-shape) mass properties:
 ``control_inertia`` and ``nominal_rotor_positions`` (the fixed mixer). ``rotor_positions``
 gives the current rotor points, measured from the current centre of mass of hub plus arms,
