@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_quad_rom_arms import TEST_BUILD, TEST_TRAINING, hover_loads
 
 from softquad.quad import rom_arms_reference as ref
 from softquad.quad import rom_coupling_kernel as ck
@@ -19,7 +20,6 @@ from softquad.quad.arms import HubMotion
 from softquad.quad.params import load_vehicle
 from softquad.quad.rom_arms import RomArms
 from softquad.reduced.arm_rom import cached_arm_rom
-from tests.test_quad_rom_arms import TEST_BUILD, TEST_TRAINING, hover_loads
 
 TOL = 1e-10
 
