@@ -113,8 +113,11 @@ class Quadrotor:
         self._soft_step = SoftStep(self)
         self._soft_model = self.model()  # soft arms: what the hub's RK4 needs (poses unused)
         self.state = self.hover_state(np.zeros(3), pressures=pressures)
+        # Load the compiled kernels of a step now, not in the first control step (SoftStep.warm_up).
         if self.soft:
             self._soft_step.warm_up()
+        else:
+            self._integrate_hub(self.state.rotor_speeds, 1e-6, 1, None, None)
 
     # ------------------------------------------------------------------ mass and geometry
     @property
