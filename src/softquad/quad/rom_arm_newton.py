@@ -25,8 +25,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from softquad.errors import ConvergenceError
+from softquad.quad import rom_coupling_kernel as ck
+from softquad.quad import rom_newton_kernel as kern
+from softquad.quad import vehicle_kernel as vk
 from softquad.quad.arms import ArmInertia, HubMotion
-from softquad.quad.coupling import locked_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.rom_arm_ops import RomArmOperators
 from softquad.quad.rotation import cross, hat
@@ -53,6 +55,9 @@ class RomArmsNewton:
     iterations: int
     refreshes: int
     _slow: np.ndarray | None
+    _coupling: tuple | None
+    _kernel_constant: tuple | None
+    _hub_spatial: np.ndarray
     _length_scale: float
 
     def inertia(self) -> ArmInertia:
@@ -61,10 +66,25 @@ class RomArmsNewton:
     def _rigid_rows_hub(self, k: int, a: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def _rigid_rows_all(self, A: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ loads
     def _arm_loads(self, motion: HubMotion, h: float | None):
         """Per arm: the constant c_k and the matrix F_k of the frame loads c + F a (arm frame,
-        Coriolis from a0 = self.a with 1/h; none in statics)."""
+        Coriolis from a0 = self.a with 1/h; none in statics); compiled
+        (rom_coupling_kernel.arm_loads), (4, r) and (4, r, r)."""
+        w, al = np.asarray(motion.angular_velocity, float), np.asarray(motion.angular_acceleration, float)
+        b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
+        ops = self.ops
+        coriolis = h is not None and bool(np.any(w))
+        return ck.arm_loads(
+            w, al, b, self.rotations, self.offsets, ops.B, ops.flat_e, ops.flat_C, self.a,
+            1.0 if h is None else float(h), coriolis,
+        )  # fmt: skip
+
+    def _arm_loads_reference(self, motion: HubMotion, h: float | None):
+        """_arm_loads in NumPy (lists of c_k, F_k): the reference of the compiled kernel."""
         w, al = np.asarray(motion.angular_velocity, float), np.asarray(motion.angular_acceleration, float)
         b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
         ops = self.ops
@@ -128,27 +148,92 @@ class RomArmsNewton:
         self.refreshes += 1
 
     # ------------------------------------------------------------------ the solve
-    def _solve(self, motion, thrusts, torques, pressures, h: float | None):
-        """Static (h None) or one implicit Euler step of size h, all four arms; returns a1."""
-        r = self.r
-        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
-        pressures = np.asarray(pressures, float).reshape(4, 4)
+    def _prepare(self, motion, thrusts, torques, pressures, h: float | None):
+        """What a solve needs besides the iterate: (cs, Fs, inert | None, rhs_const | None, start
+        a, the step's mass shift for the refresh)."""
         cs, Fs = self._arm_loads(motion, h)
         inert = rhs_const = None
-        U = K = None
         shift = 0.0
         if h is not None:
             Mr = self.ops.reduced_mass / h**2
             shift = Mr
-            inert = np.kron(np.eye(4), Mr)
             if self.hub is not None:
-                U = np.vstack([self._rigid_rows_hub(k, self.a[k]).T for k in range(4)])  # (4r, 6)
-                K = locked_inertia(self.hub, self.inertia())
-                inert = inert - U @ np.linalg.solve(K, U.T) / h**2
+                # blockdiag(M_r) / h^2 - U K^-1 U^T / h^2, U the stacked rigid rows (4r, 6)
+                rows = self._rigid_rows_all(self.a)  # (4, 6, r)
+                inert_a = self.inertia()
+                K = vk.locked_inertia(
+                    self._hub_spatial, float(inert_a.mass), inert_a.first_moment, inert_a.second_moment
+                )
+                inert = ck.coupling_matrix(self.ops.reduced_mass, float(h), rows, K)
+                self._coupling = (rows, K)
+            else:
+                inert = np.kron(np.eye(4), Mr)
             rhs_const = (self.a + h * self.v).ravel()
             a = self.a + h * self.v
         else:
             a = self.a.copy()
+        return cs, Fs, inert, rhs_const, a, shift
+
+    def _kernel_arguments(self, pressures: np.ndarray) -> tuple[tuple, tuple]:
+        """(pot, tip) of rom_newton_kernel.residual: the potential's arrays with the four arms'
+        wall scales stacked (ReducedModel.kernel_arguments' -p_c xi_t per arm), and the tip
+        face's operators; the constant arrays are gathered once."""
+        if self._kernel_constant is None:
+            ops = self.ops
+            pot = self.model.kernel_arguments(np.zeros(pressures.shape[1]))
+            pairs = np.ascontiguousarray(ops.pairs_local, np.int64)
+            tip = (ops.xt0, ops.Vt, pairs, np.ascontiguousarray(ops.load_local, np.int64))
+            self._kernel_constant = (pot[:-2], pot[-1], tip)
+        head, rest, tip = self._kernel_constant
+        walls = self.model._walls
+        if walls is None:
+            scales = np.zeros((len(pressures), 0))
+        else:
+            _, xi, cav, _, _ = walls
+            scales = np.ascontiguousarray(-np.asarray(pressures, float)[:, cav] * xi)
+        return (*head, scales, rest), tip
+
+    def _solve(self, motion, thrusts, torques, pressures, h: float | None):
+        """Static (h None) or one implicit Euler step of size h, all four arms; returns a1. The
+        loop of _solve_reference, compiled (softquad.quad.rom_newton_kernel)."""
+        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
+        pressures = np.asarray(pressures, float).reshape(4, 4)
+        cs, Fs, inert, rhs_const, a, shift = self._prepare(motion, thrusts, torques, pressures, h)
+        if self._slow is None:
+            self._refresh(a, thrusts, torques, pressures, shift)
+        pot, tip = self._kernel_arguments(pressures)
+        has_inert = inert is not None
+        inert_a = inert if inert is not None else np.zeros((1, 1))
+        rhs = rhs_const if rhs_const is not None else np.zeros(1)
+        cs_a, Fs_a = np.ascontiguousarray(cs), np.ascontiguousarray(Fs)
+        tol, fresh, passes = -1.0, False, self.max_iterations
+        while True:
+            assert self._slow is not None
+            status, a, tol, rn, fresh, used, its = kern.newton_loop(
+                np.ascontiguousarray(a), self._slow, cs_a, Fs_a, thrusts, torques, inert_a, has_inert, rhs,
+                pot, tip, self.rtol, tol, self._length_scale, self.contraction, passes, fresh,
+            )  # fmt: skip
+            self.iterations += int(its)
+            passes -= int(used)
+            if status == kern.REFRESH:
+                self._refresh(a, thrusts, torques, pressures, shift)
+                continue
+            break
+        if status == kern.START_INVERTED:
+            raise ConvergenceError("ROM arms: an element of the start shape is inverted")
+        if status == kern.CONVERGED or (status == kern.EXHAUSTED and rn <= tol):
+            return a
+        raise ConvergenceError(
+            f"ROM arms: Newton did not converge at t = {self.time:.6g} s (|R| = {rn:.3e}, tolerance "
+            f"{tol:.3e}); try a smaller step (--arm-rate) or the FEM arms"
+        )
+
+    def _solve_reference(self, motion, thrusts, torques, pressures, h: float | None):
+        """_solve in Python and NumPy: the reference the compiled loop is tested against."""
+        r = self.r
+        thrusts, torques = np.asarray(thrusts, float), np.asarray(torques, float)
+        pressures = np.asarray(pressures, float).reshape(4, 4)
+        cs, Fs, inert, rhs_const, a, shift = self._prepare(motion, thrusts, torques, pressures, h)
         if self._slow is None:
             self._refresh(a, thrusts, torques, pressures, shift)
 

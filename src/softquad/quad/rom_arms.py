@@ -22,7 +22,7 @@ with g_int the ECSW elastic + pressure gradient (ReducedModel.potential). The la
 the hub coupling of FemArms (couple_to_hub): the hub's reaction to the arms' own acceleration,
 implicit, with U = Phi^T M B(x_old) (4r x 6, from RomArmOperators.rigid_rows) and K the locked
 inertia. The Newton matrix, H + M_r/h^2 - df/da - U K^-1 U^T/h^2, is not symmetric (follower
-loads, Euler, Coriolis): it is solved by a dense LU (4r unknowns). The elastic and pressure
+loads, Euler, Coriolis): it is inverted once per step (4r unknowns). The elastic and pressure
 tangent H (the costly part, ~7 ms per arm) and the rotor-load Jacobian are kept between steps
 (chord Newton) and refreshed when |R| contracts by less than `contraction` per iteration;
 the cheap parts (mass, frame terms, coupling) are rebuilt every step (the solver:
@@ -38,6 +38,13 @@ there: for the reconstructed field their resultants vanish identically.
 linearly from the last solution to the new one over the following N steps (velocity
 (a_new - a_old) / (N dt), consistent with the positions); the external part of the root
 wrench is re-evaluated every step, the inertia and coupling part of the block is held.
+
+Cost. Everything a control step computes is compiled (numba): the Newton loop
+(softquad.quad.rom_newton_kernel), the moments, rigid rows, frame loads, coupling matrix,
+rotor poses and external wrench (softquad.quad.rom_coupling_kernel), the held wrench
+(softquad.quad.rom_step_kernel); only the rare tangent refresh runs in NumPy. The NumPy
+versions are kept as the reference (_solve_reference, _arm_loads_reference,
+softquad.quad.rom_arms_reference) and tested equal to round-off.
 """
 
 from __future__ import annotations
@@ -49,13 +56,16 @@ import numpy as np
 from softquad.arm.scene import quad_placements
 from softquad.errors import ConvergenceError, SceneError
 from softquad.model.state import State
+from softquad.quad import rom_coupling_kernel as ck
+from softquad.quad import rom_step_kernel as rsk
+from softquad.quad import vehicle_kernel as vk
 from softquad.quad.arms import ArmInertia, ArmStepResult, HubMotion
-from softquad.quad.coupling import locked_inertia
+from softquad.quad.coupling import spatial_inertia
 from softquad.quad.mass import MassProperties
 from softquad.quad.params import VehicleParams
 from softquad.quad.rom_arm_newton import RomArmsNewton
-from softquad.quad.rom_arm_ops import LEVI_CIVITA, RomArmOperators, flight_reduced_model
-from softquad.quad.rotation import cross, hat
+from softquad.quad.rom_arm_ops import RomArmOperators, flight_reduced_model
+from softquad.quad.rotation import hat
 from softquad.reduced.model_file import ReducedModelFile
 
 __all__ = ["RomArms"]
@@ -106,6 +116,10 @@ class RomArms(RomArmsNewton):
             [np.zeros(3) if p.offset_m is None else np.asarray(p.offset_m, float) for p in pl]
         )
         self.hub: MassProperties | None = None
+        self._hub_spatial = np.zeros((6, 6))  # spatial_inertia(hub), the constant part of K
+        self._kernel_constant: tuple | None = None  # the potential's constant kernel arguments
+        self._pairs = np.ascontiguousarray(self.ops.pairs_local, np.int64)
+        self._load_local = np.ascontiguousarray(self.ops.load_local, np.int64)
         self.iterations = 0  # Newton iterations and tangent refreshes so far (diagnostics)
         self.refreshes = 0
         self.reset()
@@ -121,10 +135,26 @@ class RomArms(RomArmsNewton):
         self._inertia: ArmInertia | None = None
         self._last_loads: np.ndarray | None = None  # the loads of the last settle (ramp start)
         self._poses: tuple | None = None
+        self._coupling: tuple | None = None  # (rigid rows at a0, locked inertia) of the last step
+        self._tips: tuple | None = None  # (a, tip displacements at a)
+
+    def warm_up(self) -> None:
+        """Load the compiled kernels of a step that a settle does not call (SoftStep.warm_up);
+        pure calls on the current state, nothing is kept."""
+        ops, a = self.ops, self.a
+        rows = self._rigid_rows_all(a)
+        K = vk.locked_inertia(np.eye(6), 1.0, np.zeros(3), np.zeros((3, 3)))
+        ck.coupling_matrix(ops.reduced_mass, 1e-3, rows, K)
+        rsk.held_wrench(
+            a, a, np.zeros_like(a), 1e-3, rows, K, True, np.zeros(3), self.rotations, self.offsets,
+            ops.B, ops.L0, ops.Leps, ops.mass, ops.S0, ops.flat_e, ops.C9, ops.G0,
+        )  # fmt: skip
+        self.tip_displacements()
 
     def couple_to_hub(self, hub: MassProperties | None) -> None:
         """Solve each step with the hub's six DOFs implicit (module docstring; as FemArms)."""
         self.hub = hub
+        self._hub_spatial = spatial_inertia(hub) if hub is not None else np.zeros((6, 6))
 
     def save_state(self) -> dict:
         s = {"a": self.a.copy(), "v": self.v.copy(), "time": self.time, "pressures": self.pressures.copy()}
@@ -149,11 +179,12 @@ class RomArms(RomArmsNewton):
 
     def _rotor_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(points, axes) of the rotors, hub frame; cached for the current a (the vehicle asks
-        for them several times per step)."""
+        for them several times per step); compiled (rom_coupling_kernel.rotor_poses)."""
         if self._poses is None or self._poses[0] is not self.a:
-            p, n = self.ops.rotor_points_axes(self.a)
-            pts = self.offsets + np.einsum("kij,kj->ki", self.rotations, p)
-            axes = np.einsum("kij,kj->ki", self.rotations, n)
+            ops = self.ops
+            pts, axes = ck.rotor_poses(
+                self.a, ops.xt0, ops.Vt, self._pairs, self._load_local, self.rotations, self.offsets
+            )
             self._poses = (self.a, pts, axes)
         return self._poses[1], self._poses[2]
 
@@ -170,7 +201,11 @@ class RomArms(RomArmsNewton):
         return 4.0 * self.ops.mass
 
     def tip_displacements(self) -> np.ndarray:
-        return np.array([self.model.tip_displacements(a)[0] for a in self.a])
+        """(4, 3) m, arm frames; cached for the current a (logged and returned every step)."""
+        if self._tips is None or self._tips[0] is not self.a:
+            m = self.model
+            self._tips = (self.a, self.a @ m.tip_rows[:3].T + m.tip_constant[0])
+        return self._tips[1].copy()
 
     def positions(self) -> np.ndarray:
         """(4 n, 3) reconstructed nodal positions, hub frame (arm 1 first, as FemArms)."""
@@ -201,34 +236,24 @@ class RomArms(RomArmsNewton):
     # ------------------------------------------------------------------ inertia
     def _arm_inertia(self, a: np.ndarray, v: np.ndarray, b: np.ndarray | None = None) -> ArmInertia:
         """Moments of the four arms at a (velocities v), hub frame; b: second positions for the
-        cross second moment sum m_ij x_i(a) x_j(b)^T (default a). All arms at once (a handful
-        of array calls: the vehicle asks for this every step)."""
+        cross second moment sum m_ij x_i(a) x_j(b)^T (default a). Compiled
+        (rom_coupling_kernel.arm_moments: the vehicle asks for this every step)."""
         ops = self.ops
-        m, R, o = ops.mass, self.rotations, self.offsets
-        b = a if b is None else b
-        sa = np.einsum("kij,kj->ki", R, ops.S0 + a @ ops.B)  # (4, 3) R s_loc
-        sb = sa if b is a else np.einsum("kij,kj->ki", R, ops.S0 + b @ ops.B)
-        ea = (a @ ops.flat_e.T).reshape(4, 3, 3)
-        eb = ea if b is a else (b @ ops.flat_e.T).reshape(4, 3, 3)
-        Ca = (a @ ops.stacked_C).reshape(4, 9, self.r)  # a^T C_lm for every (l, m)
-        G_loc = ops.G0 + eb.transpose(0, 2, 1) + ea + np.einsum("knr,kr->kn", Ca, b).reshape(4, 3, 3)
-        N_loc = (v @ ops.flat_e.T).reshape(4, 3, 3).transpose(0, 2, 1) + np.einsum(
-            "knr,kr->kn", Ca, v
-        ).reshape(4, 3, 3)
-        q = np.einsum("kij,kj->ki", R, v @ ops.B)  # (4, 3)
-        RGR = np.einsum("kij,kjl,kml->im", R, G_loc, R)
-        RNR = np.einsum("kij,kjl,kml->im", R, N_loc, R)
-        h_loc = np.einsum("klm,alm->ak", LEVI_CIVITA, N_loc)
-        s_tot = m * o.sum(axis=0) + sa.sum(axis=0)
-        G = m * o.T @ o + o.T @ sb + sa.T @ o + RGR
-        h = cross(o, q).sum(axis=0) + np.einsum("kij,kj->i", R, h_loc)
-        N = o.T @ q + RNR
-        return ArmInertia(4 * m, s_tot, G, q.sum(axis=0), h, N)
+        s, G, q, h, N = ck.arm_moments(
+            a, v, a if b is None else b, self.rotations, self.offsets, ops.mass, ops.S0, ops.B,
+            ops.flat_e, ops.C9, ops.G0,
+        )  # fmt: skip
+        return ArmInertia(4 * ops.mass, s, G, q, h, N)
 
     def inertia(self) -> ArmInertia:
         if self._inertia is None:
             self._inertia = self._arm_inertia(self.a, self.v)
         return self._inertia
+
+    def _rigid_rows_all(self, A: np.ndarray) -> np.ndarray:
+        """(4, 6, r): _rigid_rows_hub of every arm at the rows of A, compiled."""
+        ops = self.ops
+        return ck.rigid_rows_hub(A, self.rotations, self.offsets, ops.B, ops.L0, ops.Leps)
 
     def _rigid_rows_hub(self, k: int, a: np.ndarray) -> np.ndarray:
         """(6, r) of arm k, hub frame: [sum (M V d) ; sum x_hub x (M V d)] about the hub origin."""
@@ -240,23 +265,15 @@ class RomArms(RomArmsNewton):
     # ------------------------------------------------------------------ root wrench
     def _external_wrench(self, motion: HubMotion, thrusts, torques, inert: ArmInertia) -> np.ndarray:
         """(6,) resultant and moment about the hub origin of every external nodal load: the
-        uniform field, Euler, centrifugal and Coriolis (from the moments) and the rotor loads."""
+        uniform field, Euler, centrifugal and Coriolis (from the moments) and the rotor loads;
+        compiled (rom_coupling_kernel.external_wrench)."""
         b = np.asarray(motion.gravity, float) - np.asarray(motion.linear_acceleration, float)
-        al = np.asarray(motion.angular_acceleration, float)
-        G, N = inert.second_moment, inert.velocity_moment
-        J = np.trace(G) * np.eye(3) - G
-        w = np.asarray(motion.angular_velocity, float)
-        Wx = hat(w)
-        W = np.empty(6)  # ArmInertia.velocity_loads (centrifugal, Coriolis), then the rest
-        W[:3] = -Wx @ (Wx @ inert.first_moment) - 2.0 * Wx @ inert.linear_momentum
-        W[3:] = -Wx @ (J @ w) - 2.0 * (w * np.trace(N) - N.T @ w)
-        W[:3] += inert.mass * b - cross(al, inert.first_moment)
-        W[3:] += cross(inert.first_moment, b) - J @ al
-        pts, axes = self.rotor_positions(), self.rotor_axes()
-        forces = np.asarray(thrusts, float)[:, None] * axes
-        W[:3] += forces.sum(axis=0)
-        W[3:] += (cross(pts, forces) + np.asarray(torques, float)[:, None] * axes).sum(axis=0)
-        return W
+        pts, axes = self._rotor_poses()
+        return ck.external_wrench(
+            b, np.asarray(motion.angular_acceleration, float), np.asarray(motion.angular_velocity, float),
+            float(inert.mass), inert.first_moment, inert.second_moment, inert.linear_momentum,
+            inert.velocity_moment, pts, axes, np.asarray(thrusts, float), np.asarray(torques, float),
+        )  # fmt: skip
 
     def _result(self, W: np.ndarray) -> ArmStepResult:
         return ArmStepResult(W[:3].copy(), W[3:].copy(), self.tip_displacements())
@@ -312,17 +329,14 @@ class RomArms(RomArmsNewton):
         old = self.inertia()
         a1 = self._solve(motion, thrusts, torques, p, h)
         d = a1 - a0 - h * v0
-        held = np.zeros(6)
-        for k in range(4):
-            held -= self._rigid_rows_hub(k, a1[k]) @ d[k] / h**2
-        if self.hub is not None:
-            U_T_d = sum(self._rigid_rows_hub(k, a0[k]) @ d[k] for k in range(4))
-            A_rel = -np.linalg.solve(locked_inertia(self.hub, old), U_T_d) / h**2
-            new = self._arm_inertia(a1, np.zeros_like(a1), a0)  # cross moment x_new, x_old
-            lin, ang = A_rel[:3], A_rel[3:]
-            Gno = new.second_moment
-            held[:3] -= new.mass * lin + cross(ang, old.first_moment)
-            held[3:] -= cross(new.first_moment, lin) + ang * np.trace(Gno) - Gno.T @ ang
+        rows0, K, coupled = np.zeros((4, 6, self.r)), np.eye(6), False
+        if self.hub is not None and self._coupling is not None:  # (rows at a0, K) of _prepare
+            (rows0, K), coupled = self._coupling, True
+        ops = self.ops
+        held = rsk.held_wrench(
+            a1, a0, d, float(h), rows0, K, coupled, old.first_moment, self.rotations,
+            self.offsets, ops.B, ops.L0, ops.Leps, ops.mass, ops.S0, ops.flat_e, ops.C9, ops.G0,
+        )  # fmt: skip
         self.a, self.v = a1, (a1 - a0) / h
         self._inertia = None
         return held
