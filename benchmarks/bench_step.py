@@ -28,6 +28,8 @@ import sys
 import time
 from typing import Any
 
+from softquad.solvers.newton import HOLD_ACROSS_STEPS
+
 CASES = {"coarse": "coarse", "paper": "paper"}
 #: Newton factor policies (NewtonOptions fields); "default" is NewtonOptions() as it stands.
 POLICIES = {
@@ -36,11 +38,25 @@ POLICIES = {
     "chord": {"reuse_factor": True, "krylov": False},
     "krylov": {"reuse_factor": False, "krylov": True},
     "across": {"reuse_across_solves": True},  # the held factor also lives from step to step
+    "across-chord": {"reuse_across_solves": True, "krylov": False},  # refactor when chord fails
+    "secant": {"secant_pairs": 8},  # chord steps corrected by L-BFGS pairs (solvers.quasi_newton)
+    "across-secant": {"reuse_across_solves": True, "secant_pairs": 8},
+    "across-secant-chord": {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False},
+    "hold": HOLD_ACROSS_STEPS,  # the tuned one (solvers.newton); use with --predictor acceleration
+    "across-secant-0.5": {"reuse_across_solves": True, "secant_pairs": 8, "contraction": 0.5},
 }
 
 
 def run_case(
-    level: str, solver: str, steps: int, policy: str = "default", order: int = 1, save: str | None = None
+    level: str,
+    solver: str,
+    steps: int,
+    policy: str = "default",
+    order: int = 1,
+    save: str | None = None,
+    profile: bool = False,
+    predictor: str = "velocity",
+    overrides: dict | None = None,
 ) -> dict:
     import dataclasses
 
@@ -54,12 +70,24 @@ def run_case(
     plant = build_arm_plant(ExperimentConfig(level=level, linear_solver=solver, order=order))
     setup = time.perf_counter() - t0
     integrator: Any = plant.integrator
-    integrator.newton = dataclasses.replace(integrator.newton, **POLICIES[policy])
+    integrator.newton = dataclasses.replace(integrator.newton, **{**POLICIES[policy], **(overrides or {})})
+    integrator.predictor = predictor
     p = np.array([0.0, 20e3, 0.0, 20e3])
     plant.reset(plant.equilibrium(p, load_steps=2))
     # Warm-up step (numba compilation, PARDISO analysis), not timed.
     plant.step(Control(p + [0, 1e3, 0, 1e3]), 0.01)
     rows = []
+    phases = None
+    if profile:
+        import cProfile
+        import pstats
+
+        from step_phases import PhaseTimer
+
+        phases = PhaseTimer(plant).__enter__()
+        prof = cProfile.Profile()
+        prof.enable()
+    t_loop = time.perf_counter()
     for k in range(steps):
         pk = p + (k + 2) * np.array([0, 1e3, 0, 1e3])
         t, cpu = time.perf_counter(), time.process_time()
@@ -79,7 +107,14 @@ def run_case(
                 st.krylov_iterations,
             )
         )
+    loop_s = time.perf_counter() - t_loop
     a = np.array(rows)
+    extra: dict = {}
+    if phases is not None:
+        prof.disable()
+        phases.__exit__(None, None, None)
+        extra["phases"] = phases.table(steps, loop_s)
+        pstats.Stats(prof, stream=sys.stderr).sort_stats("tottime").print_stats(25)
     c = plant.scene.meshes.counts
     if save:
         np.save(save, plant.state.positions)
@@ -103,13 +138,26 @@ def run_case(
         "chord_iterations_per_step": a[:, 7].mean(),
         "pcg_iterations_per_step": a[:, 8].mean(),
         "policy": policy,
+        "predictor": predictor,
+        "overrides": overrides or {},
         "order": order,
         "load_average": os.getloadavg()[0],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "steps": steps,
         "max_displacement_m": float(np.abs(plant.state.positions - plant.system.rest_positions).max()),
         "final_positions_sha256": hashlib.sha256(plant.state.positions.tobytes()).hexdigest()[:16],
+        **extra,
     }
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """["contraction=0.5", "krylov=false"] -> {"contraction": 0.5, "krylov": False}."""
+    out: dict = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        low = value.lower()
+        out[key] = low == "true" if low in ("true", "false") else json.loads(value)
+    return out
 
 
 def main() -> None:
@@ -118,11 +166,39 @@ def main() -> None:
     ap.add_argument("--solver", default=None, help="pardiso | scipy")
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--policy", choices=list(POLICIES), default="default", help="Newton factor policy")
+    ap.add_argument(
+        "--predictor",
+        choices=("velocity", "acceleration", "previous"),
+        default="velocity",
+        help="first Newton iterate (ImplicitEuler predictor)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a NewtonOptions field of the policy (e.g. --set contraction=0.5)",
+    )
     ap.add_argument("--order", type=int, choices=(1, 2), default=1, help="tet4 (1) or tet10 (2)")
     ap.add_argument("--save", default=None, help="with --case: write the final positions (.npy)")
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="with --case: per-phase times (step_phases.py) in the JSON and cProfile's top 25 on stderr",
+    )
     args = ap.parse_args()
     if args.case:
-        r = run_case(CASES[args.case], args.solver, args.steps, args.policy, args.order, args.save)
+        r = run_case(
+            CASES[args.case],
+            args.solver,
+            args.steps,
+            args.policy,
+            args.order,
+            args.save,
+            args.profile,
+            args.predictor,
+            parse_overrides(args.set),
+        )
         print(json.dumps(r))
         return
     print(

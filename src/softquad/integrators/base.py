@@ -132,8 +132,11 @@ class NewtonIntegrator:
         prescribed_scale: float,
         extra_terms=(),
         factor_key: object = None,
+        held: bool | None = None,
+        memory=None,
     ) -> NewtonResult:
-        """Newton on the system's terms plus `extra_terms`; inputs_at(u) -> TermInputs."""
+        """Newton on the system's terms plus `extra_terms`; inputs_at(u) -> TermInputs.
+        held, memory: see solvers.newton.minimize (the caller vouches for the held factor)."""
         conservative = all(t.conservative for t in (*system.terms, *extra_terms))
         nonconservative = [t for t in (*system.terms, *extra_terms) if not t.conservative]
 
@@ -157,6 +160,8 @@ class NewtonIntegrator:
             nonconservative_gradient=nonconservative_gradient if nonconservative else None,
             factor_key=factor_key,
             matrix=system.assembler.csr,
+            held=held,
+            memory=memory,
         )
 
 

@@ -3,9 +3,28 @@
     v1 = (x1 - x0)/h,  C = alpha M + beta K(x0)   (Rayleigh damping as a dissipation term).
 Stationarity gives M (v1 - v0)/h = f(x1) - C v1: backward Euler, solved to tolerance. Loads are
 taken at the end of the step (the control given is the one at t + h).
+
+Across steps (issue 11), both opt-in because a step then depends on the steps before it (at
+the Newton tolerance; a run resumed from a checkpoint agrees with an uninterrupted one to that
+tolerance, not to the bit):
+  NewtonOptions.reuse_across_solves: the factorisation (and the secant pairs) the previous step
+      left is the chord matrix / PCG preconditioner of this one. It is reused only when this
+      step continues from the very State object the integrator returned last, on the same
+      solver, whose factorisation count has not moved since, with the same dt and Hessian
+      mode. Anything else (a restored or edited state, another system, another integrator's
+      factorisation, a dt change, a failed step) gets a fresh factorisation, so a restored run
+      repeats a fresh integrator's run from that state bit for bit. Within the step the
+      Newton factor policy decides when to refactor (solvers.newton "Fewer factorisations").
+  predictor: the first Newton iterate. "velocity" (default): x0 + h v0, the inertia term's own
+      predicted position. "acceleration": x0 + h (2 v0 - v_prev), constant acceleration from
+      the previous step (v_prev its start velocity), when the step continues from the last one
+      as above, else "velocity". "previous": x0. The minimiser (and so the converged state, to
+      the tolerance) does not depend on the predictor; only the iteration count does.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -14,9 +33,13 @@ from softquad.model.state import Control, State
 from softquad.physics.elasticity import ElasticityTerm
 from softquad.physics.inertia import InertiaTerm, RayleighDampingTerm
 from softquad.physics.term import Term, TermInputs
+from softquad.solvers.newton import NewtonOptions
+from softquad.solvers.quasi_newton import SecantMemory
 from softquad.system.system import System
 
-__all__ = ["ImplicitEuler", "rayleigh_damping_term"]
+__all__ = ["PREDICTORS", "ImplicitEuler", "rayleigh_damping_term"]
+
+PREDICTORS = ("velocity", "acceleration", "previous")
 
 
 def rayleigh_damping_term(system: System, state: State, u0, h: float) -> RayleighDampingTerm | None:
@@ -32,7 +55,37 @@ def rayleigh_damping_term(system: System, state: State, u0, h: float) -> Rayleig
     return RayleighDampingTerm(system.assembler.csr(C), C, u0, h)
 
 
+@dataclass
+class _LastStep:
+    """What the integrator remembers of its last converged step (module docstring)."""
+
+    state: State  # the State it returned: a step continues only from this very object
+    v_start: np.ndarray  # reduced velocity at that step's start (the "acceleration" predictor)
+    solver: object | None = None  # the solver holding that step's factorisation ...
+    generation: int | None = None  # ... its factorisation count right after the step
+    key: tuple = ()  # (dt, Hessian mode) of that factorisation
+    memory: SecantMemory | None = None
+
+
 class ImplicitEuler(NewtonIntegrator):
+    def __init__(
+        self,
+        newton: NewtonOptions | None = None,
+        linear_solver: str | None = None,
+        hessian: str | None = None,
+        predictor: str = "velocity",
+    ):
+        super().__init__(newton, linear_solver, hessian)
+        if predictor not in PREDICTORS:
+            raise ValueError(f"ImplicitEuler predictor must be one of {PREDICTORS}, got {predictor!r}")
+        self.predictor = predictor
+        self._last: _LastStep | None = None
+
+    def forget(self) -> None:
+        """Drop the factorisation and history held from the last step (the next step starts
+        fresh, as a new integrator would)."""
+        self._last = None
+
     def step(self, system: System, state: State, control: Control, dt: float) -> tuple[State, StepReport]:
         t0 = timed()
         h = check_dt(dt)
@@ -51,18 +104,47 @@ class ImplicitEuler(NewtonIntegrator):
         scale = self.force_scale(system, TermInputs(state.positions, u0, control, 1.0, h))
         # The inertia of the predicted motion also sets the force scale.
         scale += float(np.linalg.norm(system.mass_reduced @ v0)) / h
+        last = self._last if self._last is not None and self._last.state is state else None
+        self._last = None  # set again below after a converged step
+        conservative = all(t.conservative for t in (*system.terms, *extra))
+        solver = self.solver(system, symmetric=conservative)
+        key = (h, self.newton.hessian)
+        held = (
+            self.newton.reuse_across_solves
+            and last is not None
+            and last.solver is solver
+            and last.generation is not None
+            and getattr(solver, "generation", None) == last.generation
+            and last.key == key
+        )
+        memory = last.memory if held and last is not None and last.memory is not None else None
+        if memory is None:
+            memory = SecantMemory(self.newton.secant_pairs)
+        start = u_pred
+        if self.predictor == "previous":
+            start = u0
+        elif self.predictor == "acceleration" and last is not None:
+            start = u_pred + h * (v0 - last.v_start)
         r = self.minimize(
             system,
             inputs_at,
-            u_pred,
+            start,
             scale,
             f"implicit Euler step at t = {state.time:.6g} s (dt = {h:g} s)",
             1.0,
             extra,
             factor_key=("implicit_euler", h, self.newton.hessian),
+            held=held if self.newton.reuse_across_solves else None,
+            memory=memory,
         )
         if not r.ok:
             return state, StepReport.from_newton(r, timed() - t0)
         x1 = system.positions(r.u)
         v1 = (x1 - state.positions) / h
-        return State(x1, v1, state.time + h, state.frame), StepReport.from_newton(r, timed() - t0)
+        new = State(x1, v1, state.time + h, state.frame)
+        self._last = _LastStep(new, v0)
+        if self.newton.reuse_across_solves and (held or r.factorizations > 0):
+            # The solver now holds this step's factorisation (or the one it continued with).
+            self._last.solver, self._last.key, self._last.memory = solver, key, memory
+            self._last.generation = getattr(solver, "generation", None)
+        return new, StepReport.from_newton(r, timed() - t0)

@@ -23,8 +23,10 @@ class GeneralLU:
     def __init__(self, indptr: np.ndarray, indices: np.ndarray, n: int):
         self._indptr, self._indices, self._n = indptr, indices, n
         self._lu: spla.SuperLU | None = None
+        self.generation = 0  # factorisations started so far (who holds a factor checks it)
 
     def factor(self, data: np.ndarray) -> None:
+        self.generation += 1
         A = sp.csr_matrix((data, self._indices, self._indptr), shape=(self._n, self._n)).tocsc()
         try:
             self._lu = spla.splu(A, permc_spec="COLAMD")

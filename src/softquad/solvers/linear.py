@@ -154,6 +154,7 @@ class PardisoSPD:
         self._perm = np.zeros(max(n, 1), dtype=np.int32)
         self._analysed = False
         self._factored = False
+        self.generation = 0  # factorisations started so far (who holds a factor checks it)
 
     # ------------------------------------------------------------------ PARDISO call
     def _call(
@@ -193,6 +194,7 @@ class PardisoSPD:
         the ordering and symbolic analysis are done on the first call only."""
         np.take(data, self._upper, out=self._a)
         self._factored = False
+        self.generation += 1
         if not self._analysed:
             self._call(11)
             self._analysed = True
@@ -239,8 +241,10 @@ class ScipyLU:
         configure_threads(n)
         self._indptr, self._indices, self._n = indptr, indices, n
         self._lu: spla.SuperLU | None = None
+        self.generation = 0  # factorisations started so far (who holds a factor checks it)
 
     def factor(self, data: np.ndarray) -> None:
+        self.generation += 1
         A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self._n, self._n))
         # A is symmetric, so its CSR arrays read as CSC describe the same matrix.
         try:

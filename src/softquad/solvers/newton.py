@@ -55,9 +55,10 @@ import numpy as np
 from softquad.solvers.krylov import krylov_direction
 from softquad.solvers.line_search import is_numerical, line_search
 from softquad.solvers.linear import NotPositiveDefinite
+from softquad.solvers.quasi_newton import SecantMemory
 from softquad.solvers.status import ExitStatus
 
-__all__ = ["HESSIAN_MODES", "NewtonOptions", "NewtonResult", "minimize"]
+__all__ = ["HESSIAN_MODES", "HOLD_ACROSS_STEPS", "NewtonOptions", "NewtonResult", "minimize"]
 
 
 @dataclass
@@ -81,6 +82,15 @@ class NewtonOptions:
     # steps). Opt-in: a step then depends on the previous step's factor, so a resumed run
     # agrees with an uninterrupted one to the tolerance only, not to the bit.
     reuse_across_solves: bool = False
+    # Secant (L-BFGS) pairs that correct the chord steps of the held factor (solvers.
+    # quasi_newton; SPD case only); 0 = plain chord steps.
+    secant_pairs: int = 0
+
+
+#: The factor held across time steps (measured in BENCHMARKS-style runs of bench_step.py,
+#: policy "hold"): secant-corrected chord steps, a refactorisation when one contracts |g| by
+#: less than a half, no PCG. Use with ImplicitEuler(predictor="acceleration").
+HOLD_ACROSS_STEPS = {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False, "contraction": 0.5}
 
 
 @dataclass
@@ -98,6 +108,7 @@ class NewtonResult:
     reused: int = 0  # chord iterations: a solve with an earlier factorisation, no Hessian
     krylov_steps: int = 0  # Newton steps solved by PCG with an earlier factorisation
     krylov_iterations: int = 0  # PCG iterations of those (one solve and one mat-vec each)
+    secant_pairs: int = 0  # secant pairs stored (solvers.quasi_newton)
     fallbacks: dict = field(default_factory=dict)  # Hessian mode -> times it was needed
     history: list = field(default_factory=list)
     message: str = ""
@@ -143,6 +154,8 @@ def minimize(
     nonconservative_gradient: Callable[[np.ndarray], np.ndarray] | None = None,
     factor_key: object = None,
     matrix: Callable[[np.ndarray], object] | None = None,
+    held: bool | None = None,
+    memory: SecantMemory | None = None,
 ) -> NewtonResult:
     """Minimise (or, with non-conservative terms, solve g = 0 for) the objective from u0.
 
@@ -151,7 +164,11 @@ def minimize(
     freeze their loads (see the module docstring).
     factor_key: what the Newton matrix depends on besides u (e.g. the integrator and dt); with
     options.reuse_across_solves a factorisation the solver holds for the same key is reused.
-    matrix: Hessian values -> a sparse matrix (for the PCG mat-vecs of options.krylov)."""
+    matrix: Hessian values -> a sparse matrix (for the PCG mat-vecs of options.krylov).
+    held: whether the solver's present factorisation is an earlier Newton matrix of this
+    problem that may be reused (the caller checked it); None: decided by factor_key.
+    memory: the secant pairs of that factorisation (kept by the caller across solves); by
+    default a new SecantMemory(options.secant_pairs)."""
     opt = options or NewtonOptions()
     first_mode = opt.hessian
     if first_mode not in HESSIAN_MODES:
@@ -180,12 +197,18 @@ def minimize(
     tol = max(opt.rtol * max(force_scale, float(np.linalg.norm(g))), opt.atol)
     res.tolerance = tol
     # held: the solver holds a factorisation of an earlier Newton matrix of this problem.
-    held = (
-        opt.reuse_across_solves
-        and factor_key is not None
-        and getattr(linear_solver, "factor_key", None) == factor_key
-    )
-    use_krylov = opt.krylov and matrix is not None and getattr(linear_solver, "spd", True)
+    if held is None:
+        held = (
+            opt.reuse_across_solves
+            and factor_key is not None
+            and getattr(linear_solver, "factor_key", None) == factor_key
+        )
+    spd = getattr(linear_solver, "spd", True)
+    use_krylov = opt.krylov and matrix is not None and spd
+    mem = memory if memory is not None else SecantMemory(opt.secant_pairs)
+    use_secant = conservative and spd and opt.reuse_factor and mem.size > 0
+    if not held:
+        mem.clear()  # the pairs correct one factorisation only
     # chord_ok: the held factor still serves as a chord matrix. True after each fresh
     # factorisation, False once a chord step contracts |g| by less than opt.contraction. A
     # factor left by an earlier solve starts as a PCG preconditioner where PCG is available.
@@ -212,7 +235,7 @@ def minimize(
         pcg = False
         if chord:
             t2 = time.perf_counter()
-            d = -linear_solver.solve(g)
+            d = -(mem.apply(g, linear_solver.solve) if use_secant else linear_solver.solve(g))
             res.solve_s += time.perf_counter() - t2
             slope = float(g @ d)
             if np.all(np.isfinite(d)) and (slope < 0 or not getattr(linear_solver, "spd", True)):
@@ -242,6 +265,7 @@ def minimize(
                     held = d is not None
                     chord_ok = opt.reuse_factor
                     linear_solver.factor_key = factor_key if held else None
+                    mem.clear()
             except Exception as exc:
                 if not is_numerical(exc):
                     raise
@@ -288,6 +312,7 @@ def minimize(
                 diagnose,
             )
         u = u + alpha * d
+        g_old = g
         if accepted is not None:  # the line search evaluated energy and gradient there
             E, g = accepted
         else:
@@ -298,6 +323,8 @@ def minimize(
                     raise
                 return _fail(res, u, ExitStatus.NON_FINITE, _error_text(context, exc, it + 1), diagnose)
         res.assembly_s += time.perf_counter() - t3
+        if use_secant and held:
+            res.secant_pairs += mem.push(alpha * d, g - g_old)
         if chord and not float(np.linalg.norm(g)) <= opt.contraction * gnorm:
             chord_ok = False  # a poor chord matrix here: PCG with it, or a fresh factorisation
         if alpha * float(np.abs(d).max(initial=0.0)) <= opt.xtol * length_scale:
