@@ -36,9 +36,13 @@ Hessian evaluation), so each iteration picks the cheapest step that still contra
 Every policy keeps the convergence test, so the converged states agree to the tolerance. By
 default the held factor lives for one solve: the first iteration of a time step factors, so a
 step is a function of its inputs only (resumed runs repeat uninterrupted ones bit for bit).
-reuse_across_solves also keeps it from step to step (one fewer factorisation per step; results
-then depend on the history at the tolerance level). With the follower load's unsymmetric
-Jacobian there is no PCG: chord steps and refactorisation.
+reuse_across_solves also keeps it from step to step (results then depend on the history at the
+tolerance level): the caller vouches for the held factor with held= (ImplicitEuler does, only
+when a step continues its own last one; integrators.implicit_euler). With secant_pairs > 0 the
+chord steps are corrected by L-BFGS pairs of the iterates (solvers.quasi_newton), which turns
+the linear convergence of a stale factor into a faster one (solvers.factor_policy has the
+refresh rule). HOLD_ACROSS_STEPS is the measured combination. With the follower load's
+unsymmetric Jacobian there is no PCG and no secant correction: chord steps and refactorisation.
 The trial point of the full step alpha = 1 is evaluated with its gradient at once, so an
 accepted full step costs one evaluation (the same values as an energy and then a gradient
 evaluation, bit for bit).
@@ -52,9 +56,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from softquad.solvers.factor_policy import chord_is_poor, newton_direction
 from softquad.solvers.krylov import krylov_direction
 from softquad.solvers.line_search import is_numerical, line_search
-from softquad.solvers.linear import NotPositiveDefinite
 from softquad.solvers.quasi_newton import SecantMemory
 from softquad.solvers.status import ExitStatus
 
@@ -261,7 +265,8 @@ def minimize(
                     res.krylov_steps += d is not None
                     pcg = d is not None
                 if d is None:
-                    d, slope = _newton_direction(objective, u, g, H, first_mode, linear_solver, res)
+                    modes = HESSIAN_MODES[HESSIAN_MODES.index(first_mode) :]
+                    d, slope = newton_direction(objective, u, g, H, modes, linear_solver, res)
                     held = d is not None
                     chord_ok = opt.reuse_factor
                     linear_solver.factor_key = factor_key if held else None
@@ -325,7 +330,7 @@ def minimize(
         res.assembly_s += time.perf_counter() - t3
         if use_secant and held:
             res.secant_pairs += mem.push(alpha * d, g - g_old)
-        if chord and not float(np.linalg.norm(g)) <= opt.contraction * gnorm:
+        if chord and chord_is_poor(gnorm, float(np.linalg.norm(g)), opt):
             chord_ok = False  # a poor chord matrix here: PCG with it, or a fresh factorisation
         if alpha * float(np.abs(d).max(initial=0.0)) <= opt.xtol * length_scale:
             # The update is at the round-off level of the coordinates: the residual cannot
@@ -351,30 +356,3 @@ def _error_text(context: str, exc: BaseException, it: int) -> str:
         f"{context}: {type(exc).__name__} at Newton iteration {it} ({exc}): the iterate left the "
         f"range where the model can be evaluated. {FAILURE_HINT}"
     )
-
-
-def _newton_direction(objective, u, g, H, mode, linear_solver, res: NewtonResult):
-    """Solve H d = -g with the first Newton matrix (from `mode` on) that is positive definite
-    and gives a descent direction. (None, 0) if none does."""
-    modes = HESSIAN_MODES[HESSIAN_MODES.index(mode) :]
-    for k, m in enumerate(modes):
-        if k > 0:
-            res.fallbacks[m] = res.fallbacks.get(m, 0) + 1
-            t3 = time.perf_counter()
-            H = objective(u, 2, m)[2]
-            res.assembly_s += time.perf_counter() - t3
-        t1 = time.perf_counter()
-        res.factorizations += 1
-        try:
-            linear_solver.factor(H)
-        except NotPositiveDefinite:
-            res.factor_s += time.perf_counter() - t1
-            continue
-        t2 = time.perf_counter()
-        res.factor_s += t2 - t1
-        d = -linear_solver.solve(g)
-        res.solve_s += time.perf_counter() - t2
-        slope = float(g @ d)
-        if np.all(np.isfinite(d)) and (slope < 0 or not getattr(linear_solver, "spd", True)):
-            return d, slope
-    return None, 0.0
