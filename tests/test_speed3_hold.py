@@ -25,7 +25,7 @@ from softquad.mesh import to_tet10
 from softquad.mesh.generate import block_with_cavity
 from softquad.model.model import Body, Cavity, Fixed, MaterialAssignment, Model
 from softquad.model.state import Control, State
-from softquad.solvers.newton import NewtonOptions
+from softquad.solvers.newton import HOLD_ACROSS_STEPS, NewtonOptions
 from softquad.solvers.quasi_newton import SecantMemory
 from softquad.system import System
 
@@ -124,10 +124,18 @@ def test_secant_pairs_of_a_quadratic_make_the_chord_step_exact():
 
 
 # ------------------------------------------------------------------- implicit Euler runs
-@pytest.mark.parametrize("predictor", ["velocity", "acceleration", "previous"])
-def test_held_factor_gives_the_reference_states_with_fewer_factorisations(block, predictor):
+@pytest.mark.parametrize(
+    ("options", "predictor"),
+    [
+        (HOLD, "velocity"),
+        (HOLD, "acceleration"),
+        (HOLD, "previous"),
+        (NewtonOptions(**HOLD_ACROSS_STEPS), "acceleration"),
+    ],
+)
+def test_held_factor_gives_the_reference_states_with_fewer_factorisations(block, options, predictor):
     ref, rep_ref = run(block, DIRECT)
-    state, reps = run(block, HOLD, predictor=predictor)
+    state, reps = run(block, options, predictor=predictor)
     diff = relative_difference(state, ref, block)
     n, n_ref = sum(r.factorizations for r in reps), sum(r.factorizations for r in rep_ref)
     print(
@@ -231,3 +239,31 @@ def test_restore_gives_the_same_results_as_a_fresh_run(block):
 def test_bad_predictor_name_fails_early():
     with pytest.raises(ValueError, match="predictor"):
         ImplicitEuler(predictor="linear")
+
+
+def test_coarse_arm_held_factor_gives_the_per_step_policy_states():
+    """The PMSQ coarse arm (tet4, tied spine), bench_step.py's scenario for 5 steps: gravity
+    plus 20 kPa in cavities 2 and 4, rising 1 kPa per 10 ms step. The held factor with the
+    acceleration predictor against the per-step factor policy (main's default)."""
+    from softquad.experiments.arm_plant import build_arm_plant
+    from softquad.experiments.config import ExperimentConfig
+
+    plant = build_arm_plant(ExperimentConfig(level="coarse"))
+    p = np.array([0.0, 20e3, 0.0, 20e3])
+    start = plant.equilibrium(p, load_steps=2)
+    finals, counts = [], []
+    policies = ((NewtonOptions(), "velocity"), (NewtonOptions(**HOLD_ACROSS_STEPS), "acceleration"))
+    for options, predictor in policies:
+        plant.integrator = ImplicitEuler(newton=options, predictor=predictor)
+        plant.reset(start)
+        n = 0
+        for k in range(5):
+            plant.step(Control(p + (k + 1) * np.array([0, 1e3, 0, 1e3])), 0.01)
+            assert plant.last_report is not None
+            n += plant.last_report.factorizations
+        finals.append(plant.state.positions)
+        counts.append(n)
+    scale = np.abs(finals[0] - plant.system.rest_positions).max()
+    assert scale > 5e-3  # m: the arm bent
+    assert np.abs(finals[1] - finals[0]).max() <= 1e-6 * scale
+    assert counts[1] < counts[0] == 5  # the old policy factors once per step
