@@ -4,6 +4,9 @@
     python benchmarks/bench_step.py --case paper --solver scipy
     python benchmarks/bench_step.py --case paper --policy direct   # one factorisation per iteration
     python benchmarks/bench_step.py --case coarse --order 2 --policy default
+    python benchmarks/bench_step.py --case paper --policy hold --predictor acceleration  # factor held
+    python benchmarks/bench_step.py --case paper --profile        # per-phase times (step_phases.py)
+    python benchmarks/bench_step.py --case coarse --policy hold --set contraction=0.7
 
 Each case runs in its own process (clean peak memory). The scenario is the periodic
 experiment's: the arm in equilibrium under gravity with 20 kPa in cavities 2 and 4, then steps of
@@ -43,7 +46,6 @@ POLICIES = {
     "across-secant": {"reuse_across_solves": True, "secant_pairs": 8},
     "across-secant-chord": {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False},
     "hold": HOLD_ACROSS_STEPS,  # the tuned one (solvers.newton); use with --predictor acceleration
-    "across-secant-0.5": {"reuse_across_solves": True, "secant_pairs": 8, "contraction": 0.5},
 }
 
 

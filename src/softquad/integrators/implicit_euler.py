@@ -19,7 +19,11 @@ tolerance, not to the bit):
       predicted position. "acceleration": x0 + h (2 v0 - v_prev), constant acceleration from
       the previous step (v_prev its start velocity), when the step continues from the last one
       as above, else "velocity". "previous": x0. The minimiser (and so the converged state, to
-      the tolerance) does not depend on the predictor; only the iteration count does.
+      the tolerance) does not depend on the predictor; only the iteration count does. Measured
+      (bench_step.py, coarse arm, one factorisation per step): "acceleration" cuts the Newton
+      iterations from 4.80 to 3.45 per step (initial |g| 2.6e6 -> 6.9e5 tolerances);
+      "previous" starts at a smaller |g| (3.3e5) but needs 5.0. On the paper arm it did not
+      help (5.17 -> 5.83).
 """
 
 from __future__ import annotations
