@@ -146,6 +146,15 @@ def _experiment_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quadrants", help=f"PI: comma-separated quadrants ({','.join(d.quadrants)})")
     p.add_argument("--linear-solver", help="pardiso | scipy (default: the best available)")
+    p.add_argument(
+        "--hold-factor",
+        action="store_true",
+        dest="hold_factor",
+        default=None,
+        help="FEM: keep the Newton factorisation across time steps (secant-corrected chord steps, "
+        "acceleration predictor): faster, same convergence test; states agree with the default "
+        "to the Newton tolerance, not bit for bit",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.add_argument(
         "--force",
@@ -161,6 +170,7 @@ _CONFIG_ARGS = (
     "n_arms",
     "conforming",
     "linear_solver",
+    "hold_factor",
     "pa_per_value",
     "periodic_periods",
     "periodic_dt_s",

@@ -11,7 +11,9 @@ import numpy as np
 
 from softquad.arm.scene import build_arm_scene
 from softquad.experiments.config import ExperimentConfig
+from softquad.integrators import ImplicitEuler
 from softquad.plants.fem import FemArmPlant
+from softquad.solvers.newton import HOLD_ACROSS_STEPS, NewtonOptions
 from softquad.system.system import System
 
 if TYPE_CHECKING:
@@ -48,7 +50,14 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
         from softquad.plants.rom import RomArmPlant
 
         return RomArmPlant(scene, rom_folder(config, show_progress))
-    return FemArmPlant(scene, linear_solver=config.linear_solver)
+    integrator = None
+    if config.hold_factor:
+        integrator = ImplicitEuler(
+            newton=NewtonOptions(**HOLD_ACROSS_STEPS),
+            linear_solver=config.linear_solver,
+            predictor="acceleration",
+        )
+    return FemArmPlant(scene, integrator=integrator, linear_solver=config.linear_solver)
 
 
 def is_rom(plant) -> bool:

@@ -26,6 +26,12 @@ class ExperimentConfig:
     # about a minute on the coarse mesh, most of it the FEM's first solve)
     rom_check: bool = True
     linear_solver: str | None = None  # pardiso | scipy (None: best available)
+    # FEM plant: hold the Newton factorisation across implicit Euler steps, with secant-corrected
+    # chord steps and the acceleration predictor (solvers.newton.HOLD_ACROSS_STEPS; 13-22 % less
+    # CPU per step, measured). Off by default: the states agree with the default policy's to the
+    # Newton tolerance only, and a resumed run repeats an uninterrupted one to that tolerance,
+    # not bit for bit.
+    hold_factor: bool = False
     # Pressure scale: Pa per SOFA scene pressure value. None: calibrate it so that the periodic
     # experiment's maximum |dY| is the paper's 5 cm (the geometry is not published).
     pa_per_value: float | None = None
@@ -73,6 +79,11 @@ class ExperimentConfig:
             bad("rom", "is a reduced model folder, which only the reduced plant uses: add --plant rom")
         if self.rom is not None:
             object.__setattr__(self, "rom", str(self.rom))
+        if self.hold_factor and self.plant != "fem":
+            bad(
+                "hold_factor",
+                "holds the full FEM's factorisation; the reduced plant has none: drop --hold-factor",
+            )
         for name in (
             "periodic_dt_s",
             "pi_fem_dt_s",
