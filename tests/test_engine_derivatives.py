@@ -183,3 +183,19 @@ def test_mass_and_gravity(order, lumped):
         assert np.all(M.diagonal() > 0.0)
     else:
         assert np.all(np.linalg.eigvalsh(M.toarray()) > 0.0)
+
+
+def test_body_force_cache_follows_the_acceleration():
+    """The body force keeps its last mat-vec; a changed acceleration must not reuse it."""
+    import scipy.sparse as sp
+
+    from softquad.physics.loads import BodyForceTerm
+
+    rng = np.random.default_rng(3)
+    n = 5
+    mass = sp.random(3 * n, 3 * n, density=0.4, random_state=4, format="csr")
+    term = BodyForceTerm(mass + mass.T, np.array([0.0, 0.0, -9.81]), rng.normal(size=(n, 3)))
+    for a in (np.array([0.0, 0.0, -9.81]), np.array([0.0, 0.0, -9.81]), np.array([1.0, 2.0, -3.0])):
+        np.testing.assert_array_equal(term.force(a), (mass + mass.T) @ np.tile(a, n))
+    with pytest.raises(ValueError):
+        term.force(a)[0] = 1.0  # shared with later calls, so read-only

@@ -12,7 +12,7 @@ The rotational frame loads (Euler, centrifugal, Coriolis) are a separate term.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -31,6 +31,9 @@ class BodyForceTerm:
     rest_positions: np.ndarray  # (n, 3) m
     name: str = "body_force"
     conservative: bool = True
+    # The last (acceleration, force) pair: on a fixed frame every evaluation of a run asks for
+    # the same acceleration, and the mass mat-vec was about 10 % of a paper-size evaluation.
+    _last: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def blocks(self) -> dict[str, np.ndarray]:
         return {}
@@ -45,8 +48,15 @@ class BodyForceTerm:
 
     def force(self, acceleration: np.ndarray) -> np.ndarray:
         """Full nodal force vector (3n,) N of a uniform acceleration field (m/s^2)."""
+        a = np.asarray(acceleration, dtype=float)
+        last = self._last.get("pair")
+        if last is not None and np.array_equal(last[0], a):
+            return last[1]  # the same values bit for bit: the product is deterministic
         n = self.rest_positions.shape[0]
-        return self.mass_full @ np.tile(np.asarray(acceleration, dtype=float), n)
+        f = self.mass_full @ np.tile(a, n)
+        f.setflags(write=False)  # shared by later calls: nobody may change it in place
+        self._last["pair"] = (a.copy(), f)
+        return f
 
     def evaluate(self, inputs: TermInputs, order: int, mode: str, out: Accumulator) -> None:
         a = self.acceleration(inputs)
