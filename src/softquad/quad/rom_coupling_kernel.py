@@ -21,15 +21,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from softquad.quad.vehicle_kernel import _mv as _rot  # R x for a 3 x 3 R
+
 __all__ = ["arm_moments", "coupling_matrix", "rigid_rows_hub", "arm_loads", "rotor_poses", "external_wrench"]
-
-
-@numba.njit(cache=True)
-def _rot(R, x):  # pragma: no cover - compiled
-    y = np.empty(3)
-    for i in range(3):
-        y[i] = R[i, 0] * x[0] + R[i, 1] * x[1] + R[i, 2] * x[2]
-    return y
 
 
 @numba.njit(cache=True)
@@ -202,25 +196,33 @@ def arm_loads(w, al, bvec, R, o, B, flat_e, flat_C, A0, h, coriolis):  # pragma:
 
 
 @numba.njit(cache=True)
+def tip_axis_centroid(xt, pairs, load_local):  # pragma: no cover - compiled
+    """(unit thrust axis n, load-node centroid) of one arm's tip face, arm frame: n is the
+    normalised sum of the differences of the face's tip_axis_pairs (quad.fem_arms)."""
+    S = np.zeros(3)
+    for p in range(pairs.shape[0]):
+        for c in range(3):
+            S[c] += xt[pairs[p, 1], c] - xt[pairs[p, 0], c]
+    n = S / np.sqrt(S[0] * S[0] + S[1] * S[1] + S[2] * S[2])
+    m = load_local.shape[0]
+    mean = np.zeros(3)
+    for i in range(m):
+        mean += xt[load_local[i]]
+    mean /= m
+    return n, mean
+
+
+@numba.njit(cache=True)
 def rotor_poses(A, xt0, Vt, pairs, load_local, R, o):  # pragma: no cover - compiled
     """(points (n_arms, 3), axes (n_arms, 3)), hub frame: RomArmOperators.rotor_points_axes
     (the tip face's load-node centroid and its unit axis) placed by o_k + R_k."""
     n_arms = A.shape[0]
     k = xt0.shape[0]
-    m = load_local.shape[0]
     pts = np.empty((n_arms, 3))
     axes = np.empty((n_arms, 3))
     for arm in range(n_arms):
         xt = xt0 + np.dot(Vt, A[arm]).reshape(k, 3)
-        S = np.zeros(3)
-        for p in range(pairs.shape[0]):
-            for c in range(3):
-                S[c] += xt[pairs[p, 1], c] - xt[pairs[p, 0], c]
-        n = S / np.sqrt(S[0] * S[0] + S[1] * S[1] + S[2] * S[2])
-        mean = np.zeros(3)
-        for i in range(m):
-            mean += xt[load_local[i]]
-        mean /= m
+        n, mean = tip_axis_centroid(xt, pairs, load_local)
         pts[arm] = o[arm] + _rot(R[arm], mean)
         axes[arm] = _rot(R[arm], n)
     return pts, axes

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from softquad.quad.rom_coupling_kernel import tip_axis_centroid
 from softquad.reduced.kernels import fused_potential
 
 __all__ = ["CONVERGED", "REFRESH", "FAILED", "EXHAUSTED", "START_INVERTED", "newton_loop", "tip_loads"]
@@ -44,15 +45,7 @@ def tip_loads(A, thrusts, torques, xt0, Vt, pairs, load_local):  # pragma: no co
     out = np.empty((n_arms, r))
     for arm in range(n_arms):
         xt = xt0 + np.dot(Vt, A[arm]).reshape(k, 3)
-        S = np.zeros(3)
-        for p in range(pairs.shape[0]):
-            for c in range(3):
-                S[c] += xt[pairs[p, 1], c] - xt[pairs[p, 0], c]
-        n = S / np.sqrt(S[0] * S[0] + S[1] * S[1] + S[2] * S[2])
-        mean = np.zeros(3)
-        for i in range(m):
-            mean += xt[load_local[i]]
-        mean /= m
+        n, mean = tip_axis_centroid(xt, pairs, load_local)
         d = np.empty((m, 3))
         for i in range(m):
             d[i] = xt[load_local[i]] - mean
