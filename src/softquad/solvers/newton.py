@@ -53,6 +53,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -94,7 +95,12 @@ class NewtonOptions:
 #: The factor held across time steps (measured in BENCHMARKS-style runs of bench_step.py,
 #: policy "hold"): secant-corrected chord steps, a refactorisation when one contracts |g| by
 #: less than a half, no PCG. Use with ImplicitEuler(predictor="acceleration").
-HOLD_ACROSS_STEPS = {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False, "contraction": 0.5}
+HOLD_ACROSS_STEPS: dict[str, Any] = {
+    "reuse_across_solves": True,
+    "secant_pairs": 8,
+    "krylov": False,
+    "contraction": 0.5,
+}
 
 
 @dataclass
