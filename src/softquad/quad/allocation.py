@@ -12,6 +12,9 @@ reported, as is the residual of [f, M].
 
 * ``FixedMixer`` builds A once from the nominal rotor poses.
 * ``MorphingMixer`` rebuilds A at every call from the current (deformed) rotor poses.
+* ``CompliantMixer`` (softquad.quad.sensitivity_mixer) allocates with the derivative of the
+  wrench the arms deliver once settled, B(q) + D, for soft arms whose deflection follows the
+  thrusts.
 
 Saturation (thrusts in [T_min, T_max]): the yaw moment is given up first. The thrusts are affine
 in a yaw scale a in [0, 1], T(a) = T_0 + a T_z; the largest feasible a is kept, and whatever is
@@ -21,7 +24,7 @@ still out of bounds at a = 0 is clipped (roll/pitch/collective then lose accurac
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -38,7 +41,11 @@ __all__ = [
     "FixedMixer",
     "MorphingMixer",
     "make_mixer",
+    "MIXERS",
 ]
+
+#: The mixer names make_mixer accepts (the CLI's --mixer choices).
+MIXERS = ("morphing", "fixed", "compliant")
 
 
 def wrench_matrix(positions: np.ndarray, axes: np.ndarray, spins: np.ndarray, kappa: float) -> np.ndarray:
@@ -86,19 +93,26 @@ def allocate(
     thrust_min: float,
     thrust_max: float,
     inverse: np.ndarray | None = None,
+    offset: np.ndarray | None = None,
 ) -> Allocation:
     """Thrusts for [f, M] with the wrench matrix B, yaw given up first under saturation.
 
     `inverse` is the least-squares inverse of A = B[2:] (allocation_inverse), computed here
-    unless given.
+    unless given. `offset` (6,): the wrench is affine in the thrusts, W(T) = B T + offset (a
+    linearisation about other thrusts, softquad.quad.sensitivity_mixer); None: W = B T.
     """
     A = B[2:]
     if inverse is None:
         inverse = allocation_inverse(A)
     target = np.array([f, M[0], M[1], M[2]])
-    t0 = inverse[:, :3] @ target[:3]  # thrusts for [f, Mx, My, 0]
+    if offset is None:
+        t0 = inverse[:, :3] @ target[:3]  # thrusts for [f, Mx, My, 0]
+    else:  # thrusts for [f, Mx, My, 0] of the affine wrench
+        t0 = inverse @ (np.array([f, M[0], M[1], 0.0]) - offset[2:])
     tz = inverse[:, 3] * target[3]  # added by the yaw moment
     residual = A @ (t0 + tz) - target
+    if offset is not None:
+        residual = residual + offset[2:]
     t0_ok = bool(np.all(t0 >= thrust_min - 1e-12) and np.all(t0 <= thrust_max + 1e-12))
     a = 0.0
     if t0_ok:
@@ -109,7 +123,8 @@ def allocate(
     thrusts = t0 + a * tz
     clipped = np.clip(thrusts, thrust_min, thrust_max)
     saturated = a < 1.0 or bool(np.any(clipped != thrusts))
-    return Allocation(clipped, B @ clipped, residual, a, saturated)
+    wrench = B @ clipped if offset is None else B @ clipped + offset
+    return Allocation(clipped, wrench, residual, a, saturated)
 
 
 class Mixer(Protocol):
@@ -165,10 +180,18 @@ def make_mixer(
     kappa: float,
     thrust_min: float,
     thrust_max: float,
-) -> FixedMixer | MorphingMixer:
-    """'fixed' or 'morphing' (the one place a string picks the mixer)."""
+    vehicle: Any = None,
+) -> Mixer:
+    """'fixed', 'morphing' or 'compliant' (the one place a string picks the mixer); the
+    compliant mixer (softquad.quad.sensitivity_mixer) needs the vehicle, whose arms it reads."""
     if kind == "fixed":
         return FixedMixer(nominal_positions, nominal_axes, spins, kappa, thrust_min, thrust_max)
     if kind == "morphing":
         return MorphingMixer(spins, kappa, thrust_min, thrust_max)
-    raise SceneError(f"unknown mixer {kind!r}; use 'morphing' (default) or 'fixed'")
+    if kind == "compliant":
+        if vehicle is None:
+            raise SceneError("the compliant mixer needs the vehicle (make_mixer(..., vehicle=quad))")
+        from softquad.quad.sensitivity_mixer import CompliantMixer
+
+        return CompliantMixer(vehicle, spins, kappa, thrust_min, thrust_max)
+    raise SceneError(f"unknown mixer {kind!r}; use one of {MIXERS} (default 'morphing')")

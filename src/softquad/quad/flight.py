@@ -41,6 +41,7 @@ class FlightController:
             p.rotor.torque_to_thrust_m,
             p.rotor.thrust_min_n,
             p.rotor.thrust_max_n,
+            vehicle=vehicle,
         )
         self.k_t = k_t
         self.kappa = p.rotor.torque_to_thrust_m

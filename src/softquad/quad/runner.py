@@ -166,7 +166,7 @@ def run_scenario(
 ) -> dict:
     """Fly a scenario (name or TOML path), write trajectory.csv, summary.json and plots to out_dir.
 
-    mixer: 'morphing' (default) or 'fixed'; arms: 'rigid' (default), 'fem', 'quasi-static',
+    mixer: 'morphing' (default), 'fixed' or 'compliant'; arms: 'rigid' (default), 'fem', 'quasi-static',
     'rom' or an ArmSet; level: arm mesh level for the FEM arms; update_every: control steps
     per quasi-static solve; coupling: 'momentum' (default) or 'staggered' (soft arms);
     duration (s) overrides the scenario's; pvd_rate_hz > 0 also writes vehicle.pvd (hub boxes

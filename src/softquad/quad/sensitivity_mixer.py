@@ -1,0 +1,77 @@
+"""The compliant (sensitivity-aware) mixer: allocation with the wrench the arms will deliver.
+
+The morphing mixer solves A(q) T = [f, M] with the geometry A(q) of the current rotor poses
+(softquad.quad.allocation). On soft arms the poses themselves follow the thrusts: a change of
+the thrusts changes the tip loads, the arms deflect, and the rotor axes and points move. On
+the coarse PMSQ arm that reverses the yaw authority of differential thrust (docs/flight.md,
+"What is left out"): per newton of pair difference, A expects +0.0231 N m of yaw moment and
+the settled arms deliver -0.0356 N m. This mixer allocates with the derivative of the settled
+wrench instead (softquad.quad.compliance, eq. 1-5):
+
+    B_eff = dW/dT = B(q) + D,   D_k = (dW/dq_k) K_k^-1 phi_k                        (compliance eq. 4)
+
+and, since W(T) = B(q(T)) T is not linear in T, linearises it about the thrusts T0 that load
+the arms now (the current rotor speeds, k_T Omega^2):
+
+    W(T) ~ B(q) T0 + B_eff (T - T0) = B_eff T + w0,   w0 = -D T0,                     (6)
+
+so the thrusts solve the rows (z, Mx, My, Mz) of B_eff T = [f, M] - w0 (least squares; yaw
+given up first under saturation, as the other mixers: softquad.quad.allocation.allocate with
+an offset). At T = T0 the three mixers agree when A(q) T0 = [f, M]; they differ in how a
+change of the command is spread over the rotors. With rigid arms D = 0 and the mixer is the
+morphing one. D comes from the ROM arms' reduced tangent (refreshed every `refresh_every`
+control steps), or, for FEM arms, from differences of the settled wrench at the flight's start
+(the hover trim), held (softquad.quad.compliance).
+
+The allocation residual it reports is that of the linear model (6); the flight log's moment
+error is the geometric one of the current poses, which this mixer does not zero by design.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from softquad.quad.allocation import Allocation, allocate, allocation_inverse, wrench_matrix
+from softquad.quad.compliance import Compliance, make_compliance
+
+__all__ = ["CompliantMixer"]
+
+
+class CompliantMixer:
+    """Allocation with the settled-wrench Jacobian B + D (module docstring) for one vehicle."""
+
+    name = "compliant"
+
+    def __init__(
+        self,
+        vehicle: Any,
+        spins: np.ndarray,
+        kappa: float,
+        thrust_min: float,
+        thrust_max: float,
+        refresh_every: int = 10,
+        compliance: Compliance | None = None,
+    ):
+        self.vehicle = vehicle
+        self.spins, self.kappa = np.asarray(spins, float), float(kappa)
+        self.thrust_min, self.thrust_max = thrust_min, thrust_max
+        if compliance is None:
+            compliance = make_compliance(vehicle.arms, refresh_every)
+        self.compliance = compliance
+        self.last_matrix: np.ndarray | None = None  # the last B_eff (6, n)
+
+    def effective_matrix(self, positions: np.ndarray, axes: np.ndarray, thrusts: np.ndarray) -> np.ndarray:
+        """B_eff (6, n) = B(q) + D at the current poses and thrusts (N)."""
+        B = wrench_matrix(positions, axes, self.spins, self.kappa)
+        return B + self.compliance.correction(self.vehicle, thrusts)
+
+    def __call__(self, f: float, M: np.ndarray, positions: np.ndarray, axes: np.ndarray) -> Allocation:
+        T0 = self.vehicle.rotor_thrusts()
+        B = wrench_matrix(positions, axes, self.spins, self.kappa)
+        D = self.compliance.correction(self.vehicle, T0)
+        B_eff = B + D
+        self.last_matrix = B_eff
+        offset = -D @ T0  # (6): w0 of eq. (6)
+        return allocate(f, M, B_eff, self.thrust_min, self.thrust_max, allocation_inverse(B_eff[2:]), offset)
