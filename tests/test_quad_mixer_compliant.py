@@ -1,0 +1,248 @@
+"""The compliant mixer (softquad.quad.sensitivity_mixer, softquad.quad.compliance; issue 8).
+
+It allocates with dW/dT = B(q) + D, the derivative of the wrench the rotors deliver once the
+arms have settled. Checked here:
+
+* D of the ROM arms (reduced static tangent, compliance eq. 3-5) against central differences
+  of the settled wrench over the thrusts (tiny mesh, the test ROM of test_quad_rom_arms);
+* the generic D (forward differences of the settled wrench, for FEM arms) against the same;
+* LeaningArms, a rigid stand-in whose rotor axes lean with their drag torque: its D in closed
+  form; the yaw moment the settled arms deliver for a commanded one (compliant: the command to
+  second order; morphing: the analytic (1 + 2x) / (1 + x) times it, reversed for x = -0.7);
+* the rigid-arm limit: with rigid arms, or leaning arms of zero compliance, the compliant
+  mixer's thrusts are the morphing mixer's to round-off, and D shrinks in proportion to the
+  compliance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softquad.errors import SceneError
+from softquad.quad.allocation import MorphingMixer, allocation_matrix, make_mixer, wrench_matrix
+from softquad.quad.arms import ArmStepResult, RigidArms
+from softquad.quad.compliance import (
+    NoCompliance,
+    RomArmCompliance,
+    SettledDifferenceCompliance,
+    make_compliance,
+)
+from softquad.quad.hover_trim import HoverTrimProblem
+from softquad.quad.params import load_vehicle
+from softquad.quad.sensitivity_mixer import CompliantMixer
+from softquad.quad.vehicle import Quadrotor
+
+X = -0.7  # the leaning arms' r c T: yaw moment s kappa T (1 + x) per rotor (test_quad_hover_trim)
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_vehicle("pmsq")
+
+
+class LeaningArms(RigidArms):
+    """Rigid arms whose rotor axes lean tangentially by beta_i = beta_0 + c Q_i (rad), Q_i the
+    signed drag torque (N m): test_quad_hover_trim's stand-in for the coarse arms' yaw mechanism."""
+
+    carries_rotor_loads = True
+
+    def __init__(self, params, c_rad_per_nm: float, chiral_rad: float = 5e-4):
+        super().__init__(params.arms, params.rotor)
+        self.c, self.chiral = c_rad_per_nm, chiral_rad
+        yaws = np.arctan2(self._positions[:, 1], self._positions[:, 0])
+        self.tangents = np.stack([-np.sin(yaws), np.cos(yaws), np.zeros(4)], axis=1)
+
+    def settle(self, motion, rotor_thrusts_n, rotor_torques_nm, cavity_pressures_pa) -> ArmStepResult:
+        beta = self.chiral + self.c * np.asarray(rotor_torques_nm, float)
+        axes = np.array([0.0, 0.0, 1.0]) + np.tan(beta)[:, None] * self.tangents
+        self._axes = axes / np.linalg.norm(axes, axis=1)[:, None]
+        return ArmStepResult(np.zeros(3), np.zeros(3), self.tip_displacements())
+
+    def save_state(self) -> dict:
+        return {"axes": self._axes.copy()}
+
+    def restore_state(self, saved: dict) -> None:
+        self._axes = saved["axes"].copy()
+
+    def analytic_correction(self, thrusts, spins, kappa, levers) -> np.ndarray:
+        """D (6, 4) in closed form: n_i = u / |u|, u = e3 + tan(beta_i) t_i, beta_i = beta_0 +
+        c s_i kappa T_i, so dn_i/dT_i = (I - n n^T) t_i sec^2(beta_i) c s_i kappa / |u|; the rotor
+        points and the centre of mass do not move; levers (4, 3): rotor points from the com."""
+        D = np.zeros((6, 4))
+        for i in range(4):
+            beta = self.chiral + self.c * spins[i] * kappa * thrusts[i]
+            u = np.array([0.0, 0.0, 1.0]) + np.tan(beta) * self.tangents[i]
+            n = u / np.linalg.norm(u)
+            dn = (np.eye(3) - np.outer(n, n)) @ self.tangents[i] / np.cos(beta) ** 2
+            dn *= self.c * spins[i] * kappa / np.linalg.norm(u)
+            r = levers[i]
+            D[:3, i] = thrusts[i] * dn
+            D[3:, i] = thrusts[i] * (np.cross(r, dn) + spins[i] * kappa * dn)
+        return D
+
+
+def leaning_quad(params, x: float = X) -> Quadrotor:
+    T = params.paper_total_mass_kg * params.gravity_m_s2 / 4
+    lever = float(np.linalg.norm(RigidArms.from_params(params).rotor_positions()[0]))
+    return Quadrotor(params, LeaningArms(params, x / (lever * T)))
+
+
+def mixer_for(quad: Quadrotor, kind: str):
+    p = quad.params.rotor
+    return make_mixer(
+        kind,
+        quad.nominal_rotor_positions(),
+        quad.nominal_rotor_axes(),
+        quad.spin,
+        p.torque_to_thrust_m,
+        p.thrust_min_n,
+        p.thrust_max_n,
+        vehicle=quad,
+    )
+
+
+def settled_wrench(quad: Quadrotor, thrusts: np.ndarray) -> np.ndarray:
+    """(6,) the wrench about the com once the arms have settled under `thrusts` (hub held)."""
+    HoverTrimProblem(quad).residual(thrusts)
+    k = quad.params.rotor.torque_to_thrust_m
+    return wrench_matrix(quad.rotor_positions(), quad.rotor_axes(), quad.spin, k) @ thrusts
+
+
+def central_correction(quad: Quadrotor, rel_step: float = 1e-3) -> np.ndarray:
+    """D = dW/dT - B(q) by central differences of the settled wrench, at the current thrusts."""
+    T = quad.rotor_thrusts()
+    problem = HoverTrimProblem(quad)
+    base = problem.save(T)
+    k = quad.params.rotor.torque_to_thrust_m
+    B = wrench_matrix(quad.rotor_positions(), quad.rotor_axes(), quad.spin, k)
+    J = np.empty((6, 4))
+    for i in range(4):
+        h = rel_step * T[i]
+        plus, minus = T.copy(), T.copy()
+        plus[i] += h
+        minus[i] -= h
+        J[:, i] = (settled_wrench(quad, plus) - settled_wrench(quad, minus)) / (2 * h)
+        problem.restore(base)
+    return J - B
+
+
+# ------------------------------------------------------------------ leaning arms (closed form)
+def test_settled_differences_match_the_leaning_arms_closed_form(params):
+    quad = leaning_quad(params)
+    T = quad.rotor_thrusts()
+    kappa = params.rotor.torque_to_thrust_m
+    expected = quad.arms.analytic_correction(T, quad.spin, kappa, quad.rotor_positions())
+    D = SettledDifferenceCompliance(step=1e-6).correction(quad, T)
+    scale = np.abs(expected).max()
+    assert scale > 1e-3  # the yaw row: -2 x / (1 + ...) of kappa, not a round-off quantity
+    np.testing.assert_allclose(D, expected, atol=1e-5 * scale)
+    # the arms are left as they were (the flight starts from there)
+    np.testing.assert_allclose(quad.rotor_thrusts(), T, rtol=1e-15)
+
+
+def test_compliant_mixer_delivers_the_yaw_moment_the_morphing_one_reverses(params):
+    """Command M_z = delta at the trim; settle the arms under each mixer's thrusts. The morphing
+    mixer's thrust change per unit yaw moment is column 4 of A^-1, and the settled arms turn it
+    into (A + D)_yaw . A^-1 e4 of yaw moment, D in closed form: about (1 + 2x)/(1 + x) = -1.33
+    for equal thrusts (its geometry sees the drag torque and the current lean, not the lean
+    that follows a thrust change), -1.38 at the trim's pair split. Reversed. The compliant
+    mixer's settled moment is delta (to the forward differences' error)."""
+    quad = leaning_quad(params)
+    weight = quad.total_mass * params.gravity_m_s2
+    kappa = params.rotor.torque_to_thrust_m
+    A = allocation_matrix(quad.rotor_positions(), quad.rotor_axes(), quad.spin, kappa)
+    D = quad.arms.analytic_correction(quad.rotor_thrusts(), quad.spin, kappa, quad.rotor_positions())
+    predicted = float((A[3] + D[5]) @ np.linalg.inv(A)[:, 3])
+    assert predicted == pytest.approx((1 + 2 * X) / (1 + X), rel=0.05)
+    delta = 2e-4  # N m
+    moments = {}
+    for kind in ("morphing", "compliant"):
+        problem = HoverTrimProblem(quad)
+        base = problem.save(quad.rotor_thrusts())
+        pos, axes = quad.rotor_positions(), quad.rotor_axes()
+        alloc = mixer_for(quad, kind)(weight, np.array([0.0, 0.0, delta]), pos, axes)
+        moments[kind] = settled_wrench(quad, alloc.thrusts_n)[5] / delta
+        problem.restore(base)
+    assert moments["morphing"] == pytest.approx(predicted, rel=1e-4)
+    assert moments["morphing"] < -1.0
+    assert moments["compliant"] == pytest.approx(1.0, abs=1e-3)
+
+
+# ------------------------------------------------------------------ the rigid-arm limit
+def test_rigid_arms_compliant_is_morphing(params):
+    quad = Quadrotor(params)
+    assert isinstance(make_compliance(quad.arms), NoCompliance)
+    compliant, morphing = mixer_for(quad, "compliant"), mixer_for(quad, "morphing")
+    pos, axes = quad.rotor_positions(), quad.rotor_axes()
+    for M in ([0.0, 0.0, 0.0], [0.05, -0.02, 0.01], [0.0, 0.0, 0.3]):  # the last saturates yaw
+        a, b = compliant(9.0, np.array(M), pos, axes), morphing(9.0, np.array(M), pos, axes)
+        np.testing.assert_allclose(a.thrusts_n, b.thrusts_n, rtol=0, atol=1e-13)
+        assert a.yaw_scale == pytest.approx(b.yaw_scale, abs=1e-13) and a.saturated == b.saturated
+
+
+def test_stiff_leaning_arms_converge_to_the_morphing_mixer(params):
+    """Zero compliance: the same thrusts to round-off; D proportional to the compliance."""
+    M = np.array([0.02, -0.01, 0.004])
+    diffs, corrections = [], []
+    for x in (0.0, -0.01, -0.001):
+        quad = leaning_quad(params, x)
+        weight = quad.total_mass * params.gravity_m_s2
+        pos, axes = quad.rotor_positions(), quad.rotor_axes()
+        comp = mixer_for(quad, "compliant")
+        a = comp(weight, M, pos, axes)
+        b = MorphingMixer(quad.spin, params.rotor.torque_to_thrust_m, 0.0, 100.0)(weight, M, pos, axes)
+        diffs.append(np.abs(a.thrusts_n - b.thrusts_n).max())
+        corrections.append(np.abs(comp.compliance.correction(quad, quad.rotor_thrusts())).max())
+    assert diffs[0] < 1e-9 and corrections[0] < 1e-9  # x = 0: forward differences of a linear W
+    assert corrections[1] / corrections[2] == pytest.approx(10.0, rel=0.01)
+    assert diffs[1] / diffs[2] == pytest.approx(10.0, rel=0.03)
+
+
+def test_compliant_mixer_needs_the_vehicle(params):
+    quad = Quadrotor(params)
+    nominal = (quad.nominal_rotor_positions(), quad.nominal_rotor_axes(), quad.spin, 0.01, 0.0, 1.0)
+    with pytest.raises(SceneError, match="vehicle"):
+        make_mixer("compliant", *nominal)
+    with pytest.raises(SceneError, match="compliant"):
+        make_mixer("other", *nominal)
+    assert isinstance(mixer_for(quad, "compliant"), CompliantMixer)
+
+
+# ------------------------------------------------------------------ ROM arms (tiny mesh)
+@pytest.fixture(scope="module")
+def rom_quad(params, request):
+    from test_quad_rom_arms import TEST_BUILD, TEST_TRAINING
+
+    from softquad.quad.rom_arms import RomArms
+    from softquad.reduced.arm_rom import cached_arm_rom
+
+    root = request.config.cache.mkdir("softquad_tiny_flight_rom")
+    rom = cached_arm_rom(root, "tiny", 1, training=TEST_TRAINING, build=TEST_BUILD, show_progress=False)
+    # tight static solves: the differences below resolve D to ~1e-8 of its size
+    return Quadrotor(params, RomArms(params, level="tiny", rom=rom, rtol=1e-11))
+
+
+def test_rom_tangent_correction_matches_settled_differences(rom_quad):
+    """Compliance eq. (3)-(5) through the reduced tangent against central differences of the
+    settled wrench (measured agreement 2e-8 of max|D|; the tolerance is 1e-6)."""
+    quad = rom_quad
+    comp = make_compliance(quad.arms)
+    assert isinstance(comp, RomArmCompliance)
+    D = comp.correction(quad, quad.rotor_thrusts())
+    expected = central_correction(quad)
+    scale = np.abs(expected).max()
+    k = quad.params.rotor.torque_to_thrust_m
+    B = allocation_matrix(quad.rotor_positions(), quad.rotor_axes(), quad.spin, k)
+    assert scale > 0.01 * np.abs(B).max()  # the lateral lean of the axes: a real correction
+    np.testing.assert_allclose(D, expected, atol=1e-6 * scale)
+    # the yaw row, the one that matters on the coarse arms, entry by entry
+    np.testing.assert_allclose(D[5], expected[5], rtol=1e-4)
+
+
+def test_generic_differences_match_the_rom_tangent(rom_quad):
+    quad = rom_quad
+    T = quad.rotor_thrusts()
+    D_rom = RomArmCompliance(quad.arms).correction(quad, T)
+    D_fd = SettledDifferenceCompliance(step=1e-4).correction(quad, T)
+    np.testing.assert_allclose(D_fd, D_rom, atol=1e-4 * np.abs(D_rom).max())
