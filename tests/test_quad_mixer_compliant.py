@@ -245,4 +245,6 @@ def test_generic_differences_match_the_rom_tangent(rom_quad):
     T = quad.rotor_thrusts()
     D_rom = RomArmCompliance(quad.arms).correction(quad, T)
     D_fd = SettledDifferenceCompliance(step=1e-4).correction(quad, T)
-    np.testing.assert_allclose(D_fd, D_rom, atol=1e-4 * np.abs(D_rom).max())
+    # forward differences of relative step 1e-4: a first-order truncation error of that size
+    # (measured 1.0e-4 of max|D|)
+    np.testing.assert_allclose(D_fd, D_rom, atol=5e-4 * np.abs(D_rom).max())
