@@ -209,6 +209,19 @@ def test_compliant_mixer_needs_the_vehicle(params):
     assert isinstance(mixer_for(quad, "compliant"), CompliantMixer)
 
 
+def test_run_scenario_takes_the_compliant_mixer(tmp_path):
+    """`run_scenario(..., mixer="compliant")` (what `softquad fly --mixer compliant` calls): with
+    rigid arms the yaw turn is flown exactly as with the morphing mixer."""
+    from softquad.quad.runner import run_scenario
+
+    a = run_scenario("yaw", tmp_path / "c", mixer="compliant", duration=1.3, plots=False)
+    b = run_scenario("yaw", tmp_path / "m", mixer="morphing", duration=1.3, plots=False)
+    assert a["mixer"] == "compliant" and b["mixer"] == "morphing"
+    assert a["max_attitude_error_deg"] > 1e-3  # the turn has started
+    for key in ("rms_position_error_m", "rms_attitude_error_deg", "peak_thrust_n"):
+        assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-15)
+
+
 # ------------------------------------------------------------------ ROM arms (tiny mesh)
 @pytest.fixture(scope="module")
 def rom_quad(params, request):
@@ -248,3 +261,32 @@ def test_generic_differences_match_the_rom_tangent(rom_quad):
     # forward differences of relative step 1e-4: a first-order truncation error of that size
     # (measured 1.0e-4 of max|D|)
     np.testing.assert_allclose(D_fd, D_rom, atol=5e-4 * np.abs(D_rom).max())
+
+
+# ------------------------------------------------------------------ coarse arms in flight
+@pytest.mark.slow  # ~1-2 min of CPU: the coarse flight ROM (cached; built on first use), trim, 2 x 0.3 s
+def test_coarse_yaw_turn_reversed_with_morphing_tracked_with_compliant(params):
+    """Issue 8's divergence. On the coarse ROM arms (rotors tilted 24 deg at the trim) the
+    yaw scenario's turn (0 -> 90 deg, minimum jerk over 2 s), flown from its start: with the
+    morphing mixer the vehicle yaws the wrong way (measured -4.1 deg against +0.8 deg after
+    0.2 s, then on to 180 deg); with the compliant mixer it tracks (0.04 deg)."""
+    from softquad.quad.flight import fly
+    from softquad.quad.rom_arms import RomArms
+    from softquad.quad.trajectory import SmoothTransfer
+    from softquad.reduced.arm_rom import flight_rom
+
+    arms = RomArms(params, level="coarse", rom=flight_rom("coarse", show_progress=False), arm_every=5)
+    quad = Quadrotor(params, arms)
+    start = quad.hover_state(np.zeros(3))
+    turn = SmoothTransfer(np.zeros(3), np.zeros(3), 0.0, 2.0, 0.0, np.pi / 2)
+    final = {}
+    for kind in ("morphing", "compliant"):
+        quad.reset(start)
+        log = fly(quad, turn, 0.2, kind)
+        q = log.quaternion[-1]
+        final[kind] = (np.degrees(2 * np.arctan2(q[3], q[0])), log.attitude_error_deg.max())
+    yaw_ref = np.degrees(turn(0.2).yaw)
+    assert yaw_ref > 0.5
+    assert final["morphing"][0] < -yaw_ref  # turned the other way, farther than the reference
+    assert final["compliant"][0] == pytest.approx(yaw_ref, abs=0.1 * yaw_ref)
+    assert final["compliant"][1] < 0.2 * final["morphing"][1]
