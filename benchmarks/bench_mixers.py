@@ -4,7 +4,7 @@ Flies each scenario with ROM arms (the flight ROM of the level, built on first u
 mixer, one run at a time, and prints the figures of merit from each run's summary.json:
 
     python benchmarks/bench_mixers.py [--level coarse] [--duration 3] [--arm-rate 100]
-        [--scenarios hover-morphing asymmetric-morph yaw] [--mixers fixed morphing compliant]
+        [--scenarios hover hover-morphing asymmetric-morph yaw] [--mixers fixed morphing compliant]
         [--out runs/bench_mixers]
 
 A run that fails (a ROM solve that does not converge once the vehicle has diverged) is listed
@@ -66,7 +66,7 @@ def table(rows: list[dict]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if r.get("error"):
-            cells = [r["scenario"], r["mixer"], f"failed: {r['error'][:80]}"] + [""] * (len(COLUMNS) - 1)
+            cells = [r["scenario"], r["mixer"], f"failed: {r['error'][:160]}"] + [""] * (len(COLUMNS) - 1)
         else:
             cells = [r["scenario"], r["mixer"], *(fmt.format(r[key]) for key, _, fmt in COLUMNS)]
         lines.append("| " + " | ".join(cells) + " |")
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--level", default="coarse", help="arm mesh level (default coarse)")
     p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default 3)")
     p.add_argument("--arm-rate", type=float, default=100.0, help="ROM arm steps per s (default 100)")
-    p.add_argument("--scenarios", nargs="+", default=["hover-morphing", "asymmetric-morph", "yaw"])
+    p.add_argument("--scenarios", nargs="+", default=["hover", "hover-morphing", "asymmetric-morph", "yaw"])
     p.add_argument("--mixers", nargs="+", default=["fixed", "morphing", "compliant"])
     p.add_argument("--out", default="runs/bench_mixers", help="run folders (default runs/bench_mixers)")
     args = p.parse_args(argv)

@@ -31,10 +31,13 @@ The correction D (6 x n) is what the morphing mixer leaves out. Three sources of
 * NoCompliance: rigid arms, D = 0 (the compliant mixer is then the morphing one).
 * RomArmCompliance: RomArms, (3)-(5) in reduced coordinates q_k = a_k (r modes): K_k is the
   ECSW tangent (ReducedModel.tangent_parts, exact) minus V_t^T (dF/dx_t) V_t; one r x r solve
-  per arm. dq/dT is refreshed every `refresh_every` control steps at the current shape,
-  thrusts and pressures (the costly part: the tangent, ~7 ms per arm); (5) is evaluated every
-  step (a few small products). The hub's motion (centrifugal, Euler loads) is left out of K:
-  at hover rates it changes K by far less than the pressures do.
+  per arm. dq/dT is refreshed every `refresh_every` control steps (default 10: 50 Hz at the
+  500 Hz control rate) at the current shape, thrusts and pressures; that is the costly part,
+  the four tangents and solves (coarse flight ROM, 28 modes: 0.12 s, loaded 2-core machine,
+  provisional). (5) is evaluated every step (1.4 ms). The hub's motion (centrifugal and
+  Euler loads) is left out of K: the static sensitivity is that of the hub held, as in the
+  hover trim. Checked against central differences of the settled wrench to 2e-8 of max|D|
+  (tests/test_quad_mixer_compliant.py).
 * SettledDifferenceCompliance: any ArmSet that can settle and save/restore its state (FEM and
   quasi-static arms): D = J - B(q) from forward differences J of the settled wrench (1) over
   the thrusts, one static solve per rotor (the hover trim's difference Jacobian with all six
