@@ -199,6 +199,34 @@ def test_stiff_leaning_arms_converge_to_the_morphing_mixer(params):
     assert diffs[1] / diffs[2] == pytest.approx(10.0, rel=0.03)
 
 
+def test_offset_filter_is_backward_euler(params):
+    """Eq. (7): the offset w0 = -D T0 follows a change of T0 by dt / (tau + dt) per call; tau = 0
+    takes it in full. make_mixer's compliant mixer filters with COMPLIANT_OFFSET_TAU_S."""
+    import dataclasses
+
+    from softquad.quad.allocation import COMPLIANT_OFFSET_TAU_S
+
+    quad = leaning_quad(params)
+    assert mixer_for(quad, "compliant").offset_time_constant_s == COMPLIANT_OFFSET_TAU_S > 0
+    weight = quad.total_mass * params.gravity_m_s2
+    p, dt, tau = params.rotor, params.control.dt, 0.1
+    offsets = {}
+    for t in (0.0, tau):
+        quad.reset()
+        mixer = CompliantMixer(quad, quad.spin, p.torque_to_thrust_m, 0.0, 100.0, offset_time_constant_s=t)
+        mixer(weight, np.zeros(3), quad.rotor_positions(), quad.rotor_axes())
+        first = mixer.offset.copy()
+        speeds = quad.state.rotor_speeds * np.array([1.05, 0.97, 1.02, 1.0])
+        quad.state = dataclasses.replace(quad.state, rotor_speeds=speeds)
+        mixer(weight, np.zeros(3), quad.rotor_positions(), quad.rotor_axes())
+        offsets[t] = (first, mixer.offset.copy())
+    (a0, a1), (b0, b1) = offsets[0.0], offsets[tau]
+    noise = 1e-9 * np.abs(a0).max()  # each mixer differences the settled wrench itself
+    np.testing.assert_allclose(b0, a0, atol=noise)  # the first call starts from the state
+    assert np.abs(a1 - a0).max() > 1e-4  # the offset moved with T0
+    np.testing.assert_allclose(b1, b0 + dt / (tau + dt) * (a1 - a0), atol=noise)
+
+
 def test_compliant_mixer_needs_the_vehicle(params):
     quad = Quadrotor(params)
     nominal = (quad.nominal_rotor_positions(), quad.nominal_rotor_axes(), quad.spin, 0.01, 0.0, 1.0)

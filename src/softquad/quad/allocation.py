@@ -46,6 +46,11 @@ __all__ = [
 
 #: The mixer names make_mixer accepts (the CLI's --mixer choices).
 MIXERS = ("morphing", "fixed", "compliant")
+#: s, the compliant mixer's offset filter (softquad.quad.sensitivity_mixer eq. 7) as make_mixer
+#: builds it: longer than the coarse arms' settling after a thrust step (~0.1 s, ringing at
+#: 5-7 Hz); on the coarse ROM arms it kept a yaw-offset hover bounded (max 3.0 deg against
+#: 10.2 deg unfiltered, yaw loop at 5 rad/s; benchmarks/bench_mixers.py --yaw-offset).
+COMPLIANT_OFFSET_TAU_S = 0.3
 
 
 def wrench_matrix(positions: np.ndarray, axes: np.ndarray, spins: np.ndarray, kappa: float) -> np.ndarray:
@@ -193,5 +198,7 @@ def make_mixer(
             raise SceneError("the compliant mixer needs the vehicle (make_mixer(..., vehicle=quad))")
         from softquad.quad.sensitivity_mixer import CompliantMixer
 
-        return CompliantMixer(vehicle, spins, kappa, thrust_min, thrust_max)
+        return CompliantMixer(
+            vehicle, spins, kappa, thrust_min, thrust_max, offset_time_constant_s=COMPLIANT_OFFSET_TAU_S
+        )
     raise SceneError(f"unknown mixer {kind!r}; use one of {MIXERS} (default 'morphing')")

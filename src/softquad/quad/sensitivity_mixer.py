@@ -23,6 +23,17 @@ morphing one. D comes from the ROM arms' reduced tangent (refreshed every `refre
 control steps), or, for FEM arms, from differences of the settled wrench at the flight's start
 (the hover trim), held (softquad.quad.compliance).
 
+The linearisation point T0 is the thrust the arms carry now, and (6) is right once they have
+settled there. While they have not, w0 = -D T0 follows the motors with the instantaneous
+geometry B instead of B_eff, and the command T = B_eff^-1 ([f, M] - w0) feeds back on itself
+with the gain I - B_eff^-1 B (1.83 in the pair mode of the coarse arms at hover). With
+`offset_time_constant_s` tau > 0, w0 is low-passed (backward Euler, time constant tau):
+
+    w0_k = w0_k-1 + dt / (tau + dt) (-D T0 - w0_k-1),                                     (7)
+
+so that it stands for the settled state when tau is longer than the arms' response (default
+0: no filter).
+
 The allocation residual it reports is that of the linear model (6); the flight log's moment
 error is the geometric one of the current poses, which this mixer does not zero by design.
 """
@@ -33,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from softquad.errors import SceneError
 from softquad.quad.allocation import Allocation, allocate, allocation_inverse, wrench_matrix
 from softquad.quad.compliance import Compliance, make_compliance
 
@@ -53,8 +65,15 @@ class CompliantMixer:
         thrust_max: float,
         refresh_every: int = 10,
         compliance: Compliance | None = None,
+        offset_time_constant_s: float = 0.0,
     ):
+        if not (np.isfinite(offset_time_constant_s) and offset_time_constant_s >= 0):
+            raise SceneError(
+                f"compliant mixer: offset_time_constant_s must be >= 0 s, got {offset_time_constant_s}"
+            )
         self.vehicle = vehicle
+        self.offset_time_constant_s = float(offset_time_constant_s)
+        self.offset: np.ndarray | None = None  # the (filtered) w0 of eq. (6)
         self.spins, self.kappa = np.asarray(spins, float), float(kappa)
         self.thrust_min, self.thrust_max = thrust_min, thrust_max
         if compliance is None:
@@ -74,4 +93,9 @@ class CompliantMixer:
         B_eff = B + D
         self.last_matrix = B_eff
         offset = -D @ T0  # (6): w0 of eq. (6)
+        tau = self.offset_time_constant_s
+        if tau > 0 and self.offset is not None:  # eq. (7): w0 low-passed
+            dt = self.vehicle.params.control.dt
+            offset = self.offset + (dt / (tau + dt)) * (offset - self.offset)
+        self.offset = offset
         return allocate(f, M, B_eff, self.thrust_min, self.thrust_max, allocation_inverse(B_eff[2:]), offset)
