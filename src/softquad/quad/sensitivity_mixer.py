@@ -34,6 +34,17 @@ with the gain I - B_eff^-1 B (1.83 in the pair mode of the coarse arms at hover)
 so that it stands for the settled state when tau is longer than the arms' response (default
 0: no filter).
 
+What no static mixer fixes (measured, coarse flight ROM, hub held, thrust pair difference
+stepped by 0.05 N at the hover trim): the yaw moment per newton of pair difference is
++0.024 N m at once (the geometry, what the morphing mixer uses), crosses zero after 22 ms as
+the arms deflect, overshoots to -0.069 N m at 80 ms and rings at 5-7 Hz, lightly damped, about
+the settled -0.029 N m (what this mixer uses; compliance eq. 4 gives -0.0292). The yaw plant
+is non-minimum phase. With the morphing mixer the low-frequency loop has the wrong sign and
+diverges whatever the gains; with this one the low-frequency sign is right, but a yaw loop
+as fast as the arms (21 rad/s, the TOML's) still rings up through the reversed
+high-frequency sign and the arm mode. The yaw loop must be slower than the arms settle
+(benchmarks/bench_mixers.py --yaw-offset).
+
 The allocation residual it reports is that of the linear model (6); the flight log's moment
 error is the geometric one of the current poses, which this mixer does not zero by design.
 """
