@@ -4,7 +4,8 @@ Flies each scenario with ROM arms (the flight ROM of the level, built on first u
 mixer, one run at a time, and prints the figures of merit from each run's summary.json:
 
     python benchmarks/bench_mixers.py [--level coarse] [--duration 3] [--arm-rate 100]
-        [--scenarios hover hover-morphing asymmetric-morph yaw] [--mixers fixed morphing compliant]
+        [--scenarios hover hover-morphing asymmetric-morph yaw hover-morphing-20kpa ...]
+        [--mixers fixed morphing compliant]
         [--out runs/bench_mixers]
     python benchmarks/bench_mixers.py --yaw-offset [--yaw-bandwidths 0 5] [--duration 2]
 
@@ -36,15 +37,48 @@ COLUMNS = (
 )
 
 
+#: Variants of the packaged scenarios inside what the coarse flight ROM can fly: the hover trim
+#: with all cavities at 65 kPa has no solution there (the pair split grows with the pressure:
+#: 2.86 / 2.48 N at 15 kPa, 3.65 / 1.74 N at 45 kPa), and 130 kPa is beyond the ROM's 90 kPa
+#: training (an element inverts). name: (packaged scenario, {old TOML text: new}).
+VARIANTS = {
+    "hover-morphing-20kpa": (
+        "hover-morphing",
+        {"amplitude_pa = 6.5e4": "amplitude_pa = 2.0e4", "offset_pa = 6.5e4": "offset_pa = 2.0e4"},
+    ),
+    "asymmetric-morph-60kpa": ("asymmetric-morph", {"[0.0, 1.3e5, 0.0, 1.3e5]": "[0.0, 6.0e4, 0.0, 6.0e4]"}),
+}
+
+
+def scenario_source(name: str, out: Path) -> str | Path:
+    """A packaged scenario's name, or the TOML of a VARIANTS entry written under out."""
+    if name not in VARIANTS:
+        return name
+    from softquad.quad.scenario import SCENARIO_DIR
+
+    base, edits = VARIANTS[name]
+    text = (SCENARIO_DIR / f"{base}.toml").read_text()
+    for old, new in edits.items():
+        if old not in text:
+            raise SystemExit(f"variant {name}: {old!r} is not in {base}.toml any more")
+        text = text.replace(old, new)
+    text = text.replace(f'name = "{base}"', f'name = "{name}"')
+    path = out / "scenarios" / f"{name}.toml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
 def fly_all(args) -> list[dict]:
     rows = []
     for scenario in args.scenarios:
+        source = scenario_source(scenario, Path(args.out))
         for mixer in args.mixers:
             out = Path(args.out) / f"{scenario}-{mixer}"
             start = time.perf_counter()
             try:
                 summary = run_scenario(
-                    scenario,
+                    source,
                     out,
                     mixer=mixer,
                     arms="rom",
@@ -146,7 +180,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--level", default="coarse", help="arm mesh level (default coarse)")
     p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default 3)")
     p.add_argument("--arm-rate", type=float, default=100.0, help="ROM arm steps per s (default 100)")
-    p.add_argument("--scenarios", nargs="+", default=["hover", "hover-morphing", "asymmetric-morph", "yaw"])
+    p.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=["hover", "hover-morphing", "asymmetric-morph", "yaw", *VARIANTS],
+        help=f"packaged scenario names or the variants {list(VARIANTS)}",
+    )
     p.add_argument("--mixers", nargs="+", default=["fixed", "morphing", "compliant"])
     p.add_argument("--out", default="runs/bench_mixers", help="run folders (default runs/bench_mixers)")
     p.add_argument(
