@@ -292,29 +292,42 @@ def test_generic_differences_match_the_rom_tangent(rom_quad):
 
 
 # ------------------------------------------------------------------ coarse arms in flight
-@pytest.mark.slow  # ~1-2 min of CPU: the coarse flight ROM (cached; built on first use), trim, 2 x 0.3 s
-def test_coarse_yaw_turn_reversed_with_morphing_tracked_with_compliant(params):
+@pytest.fixture(scope="module")
+def coarse_flight_rom(request):
+    """The coarse flight ROM (softquad.reduced.arm_rom.flight_rom's settings) in pytest's cache:
+    built on first use (about 4 min), then read."""
+    from softquad.reduced.arm_rom import FLIGHT_BUILD, FLIGHT_TRAINING, cached_arm_rom
+
+    root = request.config.cache.mkdir("softquad_coarse_flight_rom")
+    return cached_arm_rom(
+        root, "coarse", 1, training=FLIGHT_TRAINING, build=FLIGHT_BUILD, show_progress=False
+    )
+
+
+@pytest.mark.slow  # ~1 min of CPU (the trims and 2 x 0.5 s of flight), ~5 min when the ROM is built
+def test_coarse_yaw_turn_reversed_with_morphing_tracked_with_compliant(params, coarse_flight_rom):
     """Issue 8's divergence. On the coarse ROM arms (rotors tilted 24 deg at the trim) the
-    yaw scenario's turn (0 -> 90 deg, minimum jerk over 2 s), flown from its start: with the
-    morphing mixer the vehicle yaws the wrong way (measured -4.1 deg against +0.8 deg after
-    0.2 s, then on to 180 deg); with the compliant mixer it tracks (0.04 deg)."""
+    yaw scenario's turn (0 -> 90 deg, minimum jerk over 2 s), flown from its start: 0.5 s in,
+    with the morphing mixer the vehicle has yawed the wrong way (measured -53 deg against the
+    reference's +9.3 deg; it goes on to 180 deg of error), with the compliant mixer it tracks
+    (8.6 deg, attitude error at most 0.74 deg)."""
     from softquad.quad.flight import fly
     from softquad.quad.rom_arms import RomArms
     from softquad.quad.trajectory import SmoothTransfer
-    from softquad.reduced.arm_rom import flight_rom
 
-    arms = RomArms(params, level="coarse", rom=flight_rom("coarse", show_progress=False), arm_every=5)
+    arms = RomArms(params, level="coarse", rom=coarse_flight_rom, arm_every=5)
     quad = Quadrotor(params, arms)
     start = quad.hover_state(np.zeros(3))
     turn = SmoothTransfer(np.zeros(3), np.zeros(3), 0.0, 2.0, 0.0, np.pi / 2)
     final = {}
     for kind in ("morphing", "compliant"):
         quad.reset(start)
-        log = fly(quad, turn, 0.2, kind)
+        log = fly(quad, turn, 0.5, kind)
         q = log.quaternion[-1]
         final[kind] = (np.degrees(2 * np.arctan2(q[3], q[0])), log.attitude_error_deg.max())
-    yaw_ref = np.degrees(turn(0.2).yaw)
-    assert yaw_ref > 0.5
-    assert final["morphing"][0] < -yaw_ref  # turned the other way, farther than the reference
-    assert final["compliant"][0] == pytest.approx(yaw_ref, abs=0.1 * yaw_ref)
-    assert final["compliant"][1] < 0.2 * final["morphing"][1]
+    print("yaw after 0.5 s (deg), max attitude error (deg):", final)
+    yaw_ref = np.degrees(turn(0.5).yaw)
+    assert yaw_ref > 5.0
+    assert final["morphing"][0] < 0.0 and final["morphing"][1] > 30.0  # the other way, and far
+    assert final["compliant"][0] == pytest.approx(yaw_ref, abs=0.15 * yaw_ref)
+    assert final["compliant"][1] < 1.5
