@@ -310,7 +310,7 @@ def test_coarse_yaw_turn_reversed_with_morphing_tracked_with_compliant(params, c
     yaw scenario's turn (0 -> 90 deg, minimum jerk over 2 s), flown from its start: 0.5 s in,
     with the morphing mixer the vehicle has yawed the wrong way (measured -53 deg against the
     reference's +9.3 deg; it goes on to 180 deg of error), with the compliant mixer it tracks
-    (8.6 deg, attitude error at most 0.74 deg)."""
+    (8.6 deg, attitude error at most 0.91 deg)."""
     from softquad.quad.flight import fly
     from softquad.quad.rom_arms import RomArms
     from softquad.quad.trajectory import SmoothTransfer
