@@ -250,6 +250,34 @@ def test_run_scenario_takes_the_compliant_mixer(tmp_path):
         assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-15)
 
 
+def test_quasi_static_fem_arms_fly_with_the_compliant_mixer(tmp_path):
+    """FEM arms take D from settled differences at the start (one static solve per rotor). On
+    the tiny mesh the correction is about 1 % of the geometry's (its arms barely lean), so
+    hover-morphing flies as with the morphing mixer (measured: rms attitude error 0.00409 against
+    0.00406 deg over 0.5 s)."""
+    from softquad.quad.fem_arms import QuasiStaticArms
+    from softquad.quad.runner import run_scenario
+
+    assert isinstance(make_compliance(QuasiStaticArms.__new__(QuasiStaticArms)), SettledDifferenceCompliance)
+    runs = {
+        m: run_scenario(
+            "hover-morphing",
+            tmp_path / m,
+            mixer=m,
+            arms="quasi-static",
+            level="tiny",
+            update_every=25,
+            duration=0.5,
+            plots=False,
+        )
+        for m in ("compliant", "morphing")
+    }
+    a, b = runs["compliant"], runs["morphing"]
+    assert a["mixer"] == "compliant"
+    assert 0 < a["rms_attitude_error_deg"] == pytest.approx(b["rms_attitude_error_deg"], rel=0.1)
+    assert a["max_position_error_m"] < 1e-5
+
+
 # ------------------------------------------------------------------ ROM arms (tiny mesh)
 @pytest.fixture(scope="module")
 def rom_quad(params, request):
