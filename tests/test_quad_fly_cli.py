@@ -94,3 +94,17 @@ def test_example_scenarios_load():
     fold = load_scenario(folder / "fold-two-arms-fast.toml").pressure
     np.testing.assert_allclose(fold(0.25)[:2], np.tile([0.0, 1.3e5, 0.0, 1.3e5], (2, 1)))
     np.testing.assert_allclose(fold(0.25)[2:], 0.0)
+
+
+def test_the_compliant_mixer_is_a_cli_choice(tmp_path):
+    """--mixer compliant runs from the command line and is recorded in the summary; on rigid
+    arms it allocates exactly as the morphing mixer (test_quad_mixer_compliant checks why)."""
+    summaries = {}
+    for mixer in ("morphing", "compliant"):
+        out = tmp_path / mixer
+        args = ["step", "--out", str(out), "--arms", "rigid", "--mixer", mixer, "--duration", "0.2"]
+        assert main([*args, "--no-plots", "--pvd-rate", "0", "-q"]) == 0
+        summaries[mixer] = json.loads((out / "summary.json").read_text())
+    assert summaries["compliant"]["mixer"] == "compliant"
+    for key in ("rms_position_error_m", "max_position_error_m", "peak_thrust_n"):
+        assert summaries["compliant"][key] == pytest.approx(summaries["morphing"][key], rel=1e-9, abs=1e-15)

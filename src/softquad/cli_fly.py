@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from softquad.quad.allocation import MIXERS
+
 __all__ = ["add_fly_parser", "run_fly"]
 
 
@@ -23,7 +25,14 @@ def add_fly_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", help="scenario name or TOML file (softquad/quad/data/scenarios)")
     p.add_argument("--out", "-o", type=Path, required=True, help="run folder")
-    p.add_argument("--mixer", choices=("morphing", "fixed"), default="morphing", help="allocation (morphing)")
+    p.add_argument(
+        "--mixer",
+        choices=MIXERS,
+        default="morphing",
+        help="allocation: morphing (the deformed rotor poses, every control step), fixed (the nominal "
+        "geometry) or compliant (the settled-arm wrench Jacobian: what the soft arms deliver once "
+        "they respond to the thrust change) (morphing)",
+    )
     p.add_argument(
         "--arms",
         choices=("fem", "rom", "quasi-static", "rigid"),
