@@ -19,6 +19,7 @@ import numpy as np
 from softquad.errors import MeshError
 from softquad.fem.quadrature import triangle_rule
 from softquad.fem.shape import triangle_shape
+from softquad.physics.pressure_kernels import HAVE_NUMBA, tri3_wall_values
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -180,6 +181,9 @@ class CavityPressureTerm:
             self.wall_cavity = np.repeat(
                 np.arange(len(self.cavities)), [len(c.triangles) for c in self.cavities]
             )
+        # Linear walls go through the fused kernel (softquad.physics.pressure_kernels); the
+        # NumPy path below stays the reference, the tri6 path and the fallback without numba.
+        self.use_kernel = HAVE_NUMBA and self.walls is not None and self.walls.triangles.shape[1] == 3
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -194,6 +198,8 @@ class CavityPressureTerm:
 
     def volumes(self, x: np.ndarray) -> np.ndarray:
         """Enclosed volume of every cavity (m^3)."""
+        if self.use_kernel:
+            return self._kernel(x, np.zeros(0), 0)[0]
         if self.walls is not None:
             per_tri = triangle_volumes(x, self.walls)
             return np.bincount(self.wall_cavity, per_tri, minlength=len(self.cavities))
@@ -206,6 +212,16 @@ class CavityPressureTerm:
         x = inputs.x
         if mode == "projected_no_pressure":
             order = min(order, 1)
+        order = min(order, getattr(out, "order", order))
+        if self.use_kernel:
+            # One pass: cavity volumes and the blocks already weighted by -p of their cavity.
+            vol, g, H = self._kernel(x, -pressures[self.wall_cavity], order)
+            out.add_energy(-float(pressures @ (vol - self.rest_volumes)))
+            if g is not None:
+                out.add_element_vectors("cavity_walls", g)
+            if H is not None:
+                out.add_element_matrices("cavity_walls", H)
+            return
         out.add_energy(-float(pressures @ (self.volumes(x) - self.rest_volumes)))
         if self.walls is not None:
             w = -pressures[self.wall_cavity]  # per triangle
@@ -221,6 +237,19 @@ class CavityPressureTerm:
                 out.add_element_vectors("cavity:" + c.name, -p * c.gradient(x))
             if order >= 2:
                 out.add_element_matrices("cavity:" + c.name, -p * c.hessian(x))
+
+    def _kernel(self, x: np.ndarray, weight: np.ndarray, order: int, triangles: np.ndarray | None = None):
+        """tri3_wall_values on the batched walls: per-cavity volumes (or, for a triangle subset,
+        per-triangle volumes) and the weighted blocks."""
+        assert self.walls is not None
+        if triangles is None:
+            tri, group, n = self.walls.triangles, self.wall_cavity, len(self.cavities)
+        else:
+            tri, n = self.walls.triangles[triangles], len(triangles)
+            group = np.arange(n)
+        if order < 1:
+            weight = np.zeros(len(tri))
+        return tri3_wall_values(x, tri, group, n, weight, order)
 
     def volume_gradient_blocks(self, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
         """(block, element vectors) of dV_c/dx for every cavity c (the load of a unit pressure)."""
