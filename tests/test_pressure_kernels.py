@@ -188,3 +188,23 @@ def test_system_pressure_term_kernel_and_numpy_paths_agree():
     assert abs(fast.energy - ref.energy) <= 1e-12 * 3e4 * term.rest_volumes[0]
     np.testing.assert_allclose(fast.g, ref.g, rtol=0, atol=1e-12 * np.abs(ref.g).max())
     np.testing.assert_allclose(fast.H, ref.H, rtol=0, atol=1e-12 * np.abs(ref.H).max())
+
+
+@pytest.mark.parametrize("subset", [None, [5, 0, 7, 7, 2]])
+def test_triangle_values_and_volume_gradients_equal_the_numpy_path(subset):
+    term, x0 = two_cavities(12)
+    x = deformed(x0, 13)
+    fast = term.triangle_values(x, 2, subset)
+    fast_blocks = term.volume_gradient_blocks(x)
+    term.use_kernel = False
+    ref = term.triangle_values(x, 2, subset)
+    ref_blocks = term.volume_gradient_blocks(x)
+    term.use_kernel = HAVE_NUMBA
+    n = len(term.wall_cavity) if subset is None else len(subset)
+    for f, r in zip(fast, ref, strict=True):
+        assert f is not None and r is not None and len(f) == len(r) == n
+        np.testing.assert_allclose(f, r, rtol=0, atol=1e-12 * np.abs(r).max())
+    assert [b for b, _ in fast_blocks] == [b for b, _ in ref_blocks] == ["cavity_walls"] * 2
+    for (_, f), (_, r) in zip(fast_blocks, ref_blocks, strict=True):
+        np.testing.assert_allclose(f, r, rtol=0, atol=1e-12 * np.abs(r).max())
+    assert term.triangle_values(x, 0, subset)[1:] == (None, None)

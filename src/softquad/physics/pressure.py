@@ -199,7 +199,7 @@ class CavityPressureTerm:
     def volumes(self, x: np.ndarray) -> np.ndarray:
         """Enclosed volume of every cavity (m^3)."""
         if self.use_kernel:
-            return self._kernel(x, np.zeros(0), 0)[0]
+            return self._kernel(x, None, 0)[0]
         if self.walls is not None:
             per_tri = triangle_volumes(x, self.walls)
             return np.bincount(self.wall_cavity, per_tri, minlength=len(self.cavities))
@@ -238,24 +238,32 @@ class CavityPressureTerm:
             if order >= 2:
                 out.add_element_matrices("cavity:" + c.name, -p * c.hessian(x))
 
-    def _kernel(self, x: np.ndarray, weight: np.ndarray, order: int, triangles: np.ndarray | None = None):
-        """tri3_wall_values on the batched walls: per-cavity volumes (or, for a triangle subset,
-        per-triangle volumes) and the weighted blocks."""
+    def _kernel(
+        self,
+        x: np.ndarray,
+        weight: np.ndarray | None,
+        order: int,
+        triangles: np.ndarray | slice | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """tri3_wall_values on the batched walls: per-cavity volumes and the blocks weighted by
+        `weight` (None: unit weights); for a triangle subset (all: triangles = slice(None)),
+        per-triangle volumes of those triangles instead."""
         assert self.walls is not None
         if triangles is None:
             tri, group, n = self.walls.triangles, self.wall_cavity, len(self.cavities)
         else:
-            tri, n = self.walls.triangles[triangles], len(triangles)
+            tri = self.walls.triangles[triangles]
+            n = len(tri)
             group = np.arange(n)
-        if order < 1:
-            weight = np.zeros(len(tri))
+        if weight is None:
+            weight = np.ones(len(tri))
         return tri3_wall_values(x, tri, group, n, weight, order)
 
     def volume_gradient_blocks(self, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
         """(block, element vectors) of dV_c/dx for every cavity c (the load of a unit pressure)."""
         if self.walls is None:
             return [("cavity:" + c.name, c.gradient(x)) for c in self.cavities]
-        g = self.walls.gradient(x)
+        g = self._kernel(x, None, 1)[1] if self.use_kernel else self.walls.gradient(x)
         return [
             ("cavity_walls", g * (self.wall_cavity == c)[:, None, None]) for c in range(len(self.cavities))
         ]
@@ -268,6 +276,9 @@ class CavityPressureTerm:
         Multiply by -p of the triangle's cavity (self.wall_cavity) for the pressure term."""
         if self.walls is None:
             raise NotImplementedError("per-triangle values need walls of one triangle type")
+        if self.use_kernel:
+            subset = slice(None) if triangles is None else np.asarray(triangles, dtype=np.int64)
+            return self._kernel(x, None, order, subset)
         w = self.walls
         if triangles is not None:
             t = np.asarray(triangles, dtype=np.int64)
