@@ -13,7 +13,13 @@ from softquad.mesh.generate import block_with_cavity
 from softquad.model.model import Body, Cavity, MaterialAssignment, Model
 from softquad.model.state import Control
 from softquad.physics.pressure import CavityPressureTerm, cavity_surface, triangle_volumes
-from softquad.physics.pressure_kernels import HAVE_NUMBA, tri3_wall_kernel, tri3_wall_values
+from softquad.physics.pressure_kernels import (
+    HAVE_NUMBA,
+    quad_wall_kernel,
+    quad_wall_values,
+    tri3_wall_kernel,
+    tri3_wall_values,
+)
 from softquad.physics.term import TermInputs
 from softquad.system import System
 
@@ -170,8 +176,9 @@ def test_kernel_volume_gradient_and_hessian_match_finite_differences():
     assert np.abs(grad[np.unique(tri[group == 1])]).max() == 0.0  # cavity 1 weighted out
 
 
-def test_system_pressure_term_kernel_and_numpy_paths_agree():
-    mesh = block_with_cavity((0.02, 0.02, 0.02), (0.01, 0.01, 0.01), 0.01)
+@pytest.mark.parametrize("order", [1, 2], ids=["tri3", "tri6"])
+def test_system_pressure_term_kernel_and_numpy_paths_agree(order):
+    mesh = block_with_cavity((0.02, 0.02, 0.02), (0.01, 0.01, 0.01), 0.01, order=order)
     law = StableNeoHookean.from_youngs(1e5, 0.4)
     model = Model(
         bodies=(Body("b", mesh, (MaterialAssignment(law, 1100.0),)),), cavities=(Cavity("c", "b", "cavity"),)
@@ -179,6 +186,7 @@ def test_system_pressure_term_kernel_and_numpy_paths_agree():
     sys_ = System(model)
     term = sys_.cavity_term
     assert term is not None and term.use_kernel == HAVE_NUMBA
+    assert term.walls is not None and term.walls.triangles.shape[1] == 3 * order
     x = deformed(sys_.rest_positions, 11, 2e-4)
     control = Control(np.array([3e4]))
     fast = sys_.evaluate_at(x, 2, "exact", control=control, terms=[term])
@@ -208,3 +216,36 @@ def test_triangle_values_and_volume_gradients_equal_the_numpy_path(subset):
     for (_, f), (_, r) in zip(fast_blocks, ref_blocks, strict=True):
         np.testing.assert_allclose(f, r, rtol=0, atol=1e-12 * np.abs(r).max())
     assert term.triangle_values(x, 0, subset)[1:] == (None, None)
+
+
+def test_quadrature_kernel_equals_the_numpy_reference_on_6_node_walls():
+    mesh = block_with_cavity((0.02, 0.02, 0.02), (0.01, 0.01, 0.01), 0.01, order=2)
+    law = StableNeoHookean.from_youngs(1e5, 0.4)
+    model = Model(
+        bodies=(Body("b", mesh, (MaterialAssignment(law, 1100.0),)),), cavities=(Cavity("c", "b", "cavity"),)
+    )
+    term = System(model).cavity_term
+    assert term is not None and term.walls is not None and term.walls.triangles.shape[1] == 6
+    walls = term.walls
+    x = deformed(mesh.points + 0.03, 14, 3e-4)  # off the origin, curved mid-edge nodes
+    rule = (walls.N, walls.dxi, walls.deta, walls.w)
+    assert len(walls.w) > 1  # a true quadrature (degree 4), not the one-point rule
+    w = np.random.default_rng(15).uniform(-3e4, 3e4, len(walls.triangles))
+    k = len(walls.triangles)
+    vol, g, H = quad_wall_values(x, walls.triangles, np.arange(k), k, w, 2, rule)
+    ref_vol = triangle_volumes(x, walls)
+    ref_g = walls.gradient(x) * w[:, None, None]
+    ref_H = walls.hessian(x) * w[:, None, None]
+    np.testing.assert_allclose(vol, ref_vol, rtol=0, atol=1e-12 * np.abs(ref_vol).max())
+    np.testing.assert_allclose(g, ref_g, rtol=0, atol=1e-12 * np.abs(ref_g).max())
+    np.testing.assert_allclose(H, ref_H, rtol=0, atol=1e-12 * np.abs(ref_H).max())
+    np.testing.assert_allclose(H, np.transpose(H, (0, 2, 1)), rtol=0, atol=1e-13 * np.abs(H).max())
+    total = quad_wall_values(x, walls.triangles, np.zeros(k, np.int64), 1, w, 0, rule)[0]
+    np.testing.assert_allclose(total, [ref_vol.sum()], rtol=1e-12)
+    assert total[0] > 0.5e-6  # the 1 cm cube cavity, slightly deformed
+    py_func = getattr(quad_wall_kernel, "py_func", quad_wall_kernel)
+    vp, gp, Hp = np.zeros(3), np.empty((3, 6, 3)), np.empty((3, 18, 18))
+    py_func(x, walls.triangles[:3], np.arange(3), w[:3], *rule, 2, vp, gp, Hp)
+    np.testing.assert_allclose(vp, vol[:3], rtol=1e-14)
+    np.testing.assert_allclose(gp, g[:3], rtol=0, atol=1e-14 * np.abs(g).max())
+    np.testing.assert_allclose(Hp, H[:3], rtol=0, atol=1e-14 * np.abs(H).max())

@@ -19,7 +19,7 @@ import numpy as np
 from softquad.errors import MeshError
 from softquad.fem.quadrature import triangle_rule
 from softquad.fem.shape import triangle_shape
-from softquad.physics.pressure_kernels import HAVE_NUMBA, tri3_wall_values
+from softquad.physics.pressure_kernels import HAVE_NUMBA, quad_wall_values, tri3_wall_values
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -181,9 +181,10 @@ class CavityPressureTerm:
             self.wall_cavity = np.repeat(
                 np.arange(len(self.cavities)), [len(c.triangles) for c in self.cavities]
             )
-        # Linear walls go through the fused kernel (softquad.physics.pressure_kernels); the
-        # NumPy path below stays the reference, the tri6 path and the fallback without numba.
-        self.use_kernel = HAVE_NUMBA and self.walls is not None and self.walls.triangles.shape[1] == 3
+        # Batched walls go through the fused kernels (softquad.physics.pressure_kernels: closed
+        # form for 3-node, quadrature for 6-node triangles); the NumPy path below stays the
+        # reference, the path of mixed walls and the fallback without numba.
+        self.use_kernel = HAVE_NUMBA and self.walls is not None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -257,7 +258,10 @@ class CavityPressureTerm:
             group = np.arange(n)
         if weight is None:
             weight = np.ones(len(tri))
-        return tri3_wall_values(x, tri, group, n, weight, order)
+        if tri.shape[1] == 3:
+            return tri3_wall_values(x, tri, group, n, weight, order)
+        rule = (self.walls.N, self.walls.dxi, self.walls.deta, self.walls.w)
+        return quad_wall_values(x, tri, group, n, weight, order, rule)
 
     def volume_gradient_blocks(self, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
         """(block, element vectors) of dV_c/dx for every cavity c (the load of a unit pressure)."""
