@@ -249,3 +249,21 @@ def test_quadrature_kernel_equals_the_numpy_reference_on_6_node_walls():
     np.testing.assert_allclose(vp, vol[:3], rtol=1e-14)
     np.testing.assert_allclose(gp, g[:3], rtol=0, atol=1e-14 * np.abs(g).max())
     np.testing.assert_allclose(Hp, H[:3], rtol=0, atol=1e-14 * np.abs(H).max())
+
+
+def test_6_node_triangle_values_and_volume_gradients_equal_the_numpy_path():
+    mesh = block_with_cavity((0.02, 0.02, 0.02), (0.01, 0.01, 0.01), 0.01, order=2)
+    law = StableNeoHookean.from_youngs(1e5, 0.4)
+    model = Model(
+        bodies=(Body("b", mesh, (MaterialAssignment(law, 1100.0),)),), cavities=(Cavity("c", "b", "cavity"),)
+    )
+    term = System(model).cavity_term
+    assert term is not None
+    x = deformed(mesh.points, 16, 3e-4)
+    fast = (*term.triangle_values(x, 2, [3, 1, 4]), term.volume_gradient_blocks(x)[0][1], term.volumes(x))
+    term.use_kernel = False
+    ref = (*term.triangle_values(x, 2, [3, 1, 4]), term.volume_gradient_blocks(x)[0][1], term.volumes(x))
+    term.use_kernel = HAVE_NUMBA
+    for f, r in zip(fast, ref, strict=True):
+        assert f is not None and r is not None and f.shape == r.shape
+        np.testing.assert_allclose(f, r, rtol=0, atol=1e-12 * np.abs(r).max())
