@@ -9,7 +9,8 @@ multiplied by its weight (-p of its cavity). Linear (3-node) triangles in closed
 other triangles (6-node walls of tet10 bodies) by their CavitySurface's quadrature rule.
 The NumPy path allocated about ten wall-sized temporaries per evaluation (einsum quadrature
 volume, np.cross gradient, stacked skew Hessian). Measured on the shared 2-core machine
-(provisional): paper arm, 8088 tri3: 13.5 -> 1.0 ms (gradient), 31 -> 4.3 ms (with Hessian);
+(provisional; the NumPy times vary 2-3x with the load): paper arm, 8088 tri3: 4.4-13.5 -> 1.0 ms
+(gradient), 16-31 -> 4.4-5.8 ms (with Hessian);
 coarse tet10 arm, 1088 tri6: 31 -> 1.6 ms, 46 -> 7.8 ms. What remains is mostly the
 scatter of the blocks (fem.scatter), not these kernels.
 
