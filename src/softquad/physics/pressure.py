@@ -19,6 +19,7 @@ import numpy as np
 from softquad.errors import MeshError
 from softquad.fem.quadrature import triangle_rule
 from softquad.fem.shape import triangle_shape
+from softquad.physics.pressure_kernels import HAVE_NUMBA, quad_wall_values, tri3_wall_values
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -180,6 +181,10 @@ class CavityPressureTerm:
             self.wall_cavity = np.repeat(
                 np.arange(len(self.cavities)), [len(c.triangles) for c in self.cavities]
             )
+        # Batched walls go through the fused kernels (softquad.physics.pressure_kernels: closed
+        # form for 3-node, quadrature for 6-node triangles); the NumPy path below stays the
+        # reference, the path of mixed walls and the fallback without numba.
+        self.use_kernel = HAVE_NUMBA and self.walls is not None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -194,6 +199,8 @@ class CavityPressureTerm:
 
     def volumes(self, x: np.ndarray) -> np.ndarray:
         """Enclosed volume of every cavity (m^3)."""
+        if self.use_kernel:
+            return self._kernel(x, None, 0)[0]
         if self.walls is not None:
             per_tri = triangle_volumes(x, self.walls)
             return np.bincount(self.wall_cavity, per_tri, minlength=len(self.cavities))
@@ -206,6 +213,16 @@ class CavityPressureTerm:
         x = inputs.x
         if mode == "projected_no_pressure":
             order = min(order, 1)
+        order = min(order, getattr(out, "order", order))
+        if self.use_kernel:
+            # One pass: cavity volumes and the blocks already weighted by -p of their cavity.
+            vol, g, H = self._kernel(x, -pressures[self.wall_cavity], order)
+            out.add_energy(-float(pressures @ (vol - self.rest_volumes)))
+            if g is not None:
+                out.add_element_vectors("cavity_walls", g)
+            if H is not None:
+                out.add_element_matrices("cavity_walls", H)
+            return
         out.add_energy(-float(pressures @ (self.volumes(x) - self.rest_volumes)))
         if self.walls is not None:
             w = -pressures[self.wall_cavity]  # per triangle
@@ -222,11 +239,35 @@ class CavityPressureTerm:
             if order >= 2:
                 out.add_element_matrices("cavity:" + c.name, -p * c.hessian(x))
 
+    def _kernel(
+        self,
+        x: np.ndarray,
+        weight: np.ndarray | None,
+        order: int,
+        triangles: np.ndarray | slice | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """tri3_wall_values on the batched walls: per-cavity volumes and the blocks weighted by
+        `weight` (None: unit weights); for a triangle subset (all: triangles = slice(None)),
+        per-triangle volumes of those triangles instead."""
+        assert self.walls is not None
+        if triangles is None:
+            tri, group, n = self.walls.triangles, self.wall_cavity, len(self.cavities)
+        else:
+            tri = self.walls.triangles[triangles]
+            n = len(tri)
+            group = np.arange(n)
+        if weight is None:
+            weight = np.ones(len(tri))
+        if tri.shape[1] == 3:
+            return tri3_wall_values(x, tri, group, n, weight, order)
+        rule = (self.walls.N, self.walls.dxi, self.walls.deta, self.walls.w)
+        return quad_wall_values(x, tri, group, n, weight, order, rule)
+
     def volume_gradient_blocks(self, x: np.ndarray) -> list[tuple[str, np.ndarray]]:
         """(block, element vectors) of dV_c/dx for every cavity c (the load of a unit pressure)."""
         if self.walls is None:
             return [("cavity:" + c.name, c.gradient(x)) for c in self.cavities]
-        g = self.walls.gradient(x)
+        g = self._kernel(x, None, 1)[1] if self.use_kernel else self.walls.gradient(x)
         return [
             ("cavity_walls", g * (self.wall_cavity == c)[:, None, None]) for c in range(len(self.cavities))
         ]
@@ -239,6 +280,9 @@ class CavityPressureTerm:
         Multiply by -p of the triangle's cavity (self.wall_cavity) for the pressure term."""
         if self.walls is None:
             raise NotImplementedError("per-triangle values need walls of one triangle type")
+        if self.use_kernel:
+            subset = slice(None) if triangles is None else np.asarray(triangles, dtype=np.int64)
+            return self._kernel(x, None, order, subset)
         w = self.walls
         if triangles is not None:
             t = np.asarray(triangles, dtype=np.int64)
