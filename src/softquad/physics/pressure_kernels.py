@@ -184,21 +184,9 @@ def tri3_wall_values(
 
     group[t] names the volume triangle t adds to (its cavity, or t itself for per-triangle
     volumes); weight[t] multiplies its gradient and Hessian blocks."""
-    k = triangles.shape[0]
-    volumes = np.zeros(n_groups)
-    grad = np.empty((k, 3, 3)) if order >= 1 else np.empty((0, 3, 3))
-    hess = np.empty((k, 9, 9)) if order >= 2 else np.empty((0, 9, 9))
-    tri3_wall_kernel(
-        np.ascontiguousarray(x, dtype=float),
-        np.ascontiguousarray(triangles, dtype=np.int64),
-        np.ascontiguousarray(group, dtype=np.int64),
-        np.ascontiguousarray(weight, dtype=float),
-        order,
-        volumes,
-        grad,
-        hess,
-    )
-    return volumes, (grad if order >= 1 else None), (hess if order >= 2 else None)
+    volumes, grad, hess = _outputs(triangles.shape[0], 3, n_groups, order)
+    tri3_wall_kernel(*_inputs(x, triangles, group, weight), order, volumes, grad, hess)
+    return _results(volumes, grad, hess, order)
 
 
 def quad_wall_values(
@@ -215,21 +203,27 @@ def quad_wall_values(
     Hessian blocks (k, 3 nt, 3 nt), weighted."""
     k, nt = triangles.shape
     N, A, B, qw = (np.ascontiguousarray(r, dtype=float) for r in rule)
-    volumes = np.zeros(n_groups)
-    grad = np.empty((k, nt, 3)) if order >= 1 else np.empty((0, nt, 3))
-    hess = np.empty((k, 3 * nt, 3 * nt)) if order >= 2 else np.empty((0, 3 * nt, 3 * nt))
-    quad_wall_kernel(
+    volumes, grad, hess = _outputs(k, nt, n_groups, order)
+    quad_wall_kernel(*_inputs(x, triangles, group, weight), N, A, B, qw, order, volumes, grad, hess)
+    return _results(volumes, grad, hess, order)
+
+
+def _inputs(x, triangles, group, weight) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' contiguous inputs (x, triangles, group, weight) with the dtypes they compile for."""
+    return (
         np.ascontiguousarray(x, dtype=float),
         np.ascontiguousarray(triangles, dtype=np.int64),
         np.ascontiguousarray(group, dtype=np.int64),
         np.ascontiguousarray(weight, dtype=float),
-        N,
-        A,
-        B,
-        qw,
-        order,
-        volumes,
-        grad,
-        hess,
     )
+
+
+def _outputs(k: int, nt: int, n_groups: int, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zeroed volumes and the block arrays the kernels fill (empty below their order)."""
+    grad = np.empty((k, nt, 3)) if order >= 1 else np.empty((0, nt, 3))
+    hess = np.empty((k, 3 * nt, 3 * nt)) if order >= 2 else np.empty((0, 3 * nt, 3 * nt))
+    return np.zeros(n_groups), grad, hess
+
+
+def _results(volumes, grad, hess, order: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     return volumes, (grad if order >= 1 else None), (hess if order >= 2 else None)
