@@ -6,7 +6,8 @@ than the arm's dynamics, so the arm is in equilibrium at every control step. Bet
 this plant predicts the tip to first order from the last FEM state,
     p(P) = p_FEM + J (P - P_FEM),   J = d tip / d P  (softquad.solvers.sensitivity),
 and every `update_every`-th step advances the FEM (implicit Euler over the accumulated time)
-under the latest pressures, which corrects it. With update_every = 1 it is the FEM plant.
+under the latest pressures, which corrects it. With update_every = 1 it is the FEM plant
+(stepped at every control step, with no sensitivity computed).
 Past a limit point (no positive definite static Hessian) J is unavailable and the prediction
 holds the last FEM tip (zero-order hold).
 """
@@ -94,7 +95,9 @@ class QuasiStaticArmPlant:
         self._tips_fem = self._obs_fem.tip_positions_m
         self._p_fem = fem.pressures.copy()
         self._pressures = self._p_fem.copy()
-        self._J = self.tip_sensitivity() if self.predictor else None
+        # With update_every = 1 every step is a FEM step: nothing is predicted, so the
+        # sensitivity (a static Hessian factorisation per step) is not computed.
+        self._J = self.tip_sensitivity() if self.predictor and self.update_every > 1 else None
 
     def tip_sensitivity(self) -> np.ndarray | None:
         """(n_arms, 3, cavities per arm) d tip / d P at the last FEM state, m/Pa."""
