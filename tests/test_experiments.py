@@ -249,6 +249,10 @@ def test_cli_reproduce_tiny(tmp_path, capsys):
         "1.0",
         "--quadrants",
         "Q2",
+        "--plant",
+        "fem",
+        "--order",
+        "1",
         "-q",
     ]
     assert main(argv) == 0
@@ -279,11 +283,34 @@ def test_cli_resume_of_empty_folder_names_config_json(tmp_path, capsys):
     assert "config.json" in capsys.readouterr().err
 
 
-def test_cli_into_non_empty_folder_is_refused(tmp_path, capsys):
+def test_cli_into_non_empty_folder_is_refused(tmp_path, capsys, monkeypatch):
     (tmp_path / "something.txt").write_text("x")
+
+    def no_build(*a, **k):
+        raise AssertionError("the plant (a default ROM: minutes) was built before the refusal")
+
+    monkeypatch.setattr("softquad.experiments.reproduce.build_arm_plant", no_build)
     assert main(["reproduce", "--out", str(tmp_path), "--level", "tiny", "-q"]) == 2
     assert "not empty" in capsys.readouterr().err
     assert not (tmp_path / "config.json").exists()
+
+
+def test_reproduce_defaults_to_the_converged_arms_reduced_model():
+    """`softquad reproduce` runs coarse tet10 on its ROM (issue 10); `softquad run` keeps the
+    config's plain defaults; explicit flags win; --hold-factor asks for the full FEM."""
+    from softquad.cli import _config, build_parser
+    from softquad.experiments.config import REPRODUCE_DEFAULTS
+
+    parse = build_parser().parse_args
+    cfg = _config(parse(["reproduce"]), reproduce=True)
+    assert (cfg.level, cfg.order, cfg.plant) == ("coarse", 2, "rom")
+    assert cfg == ExperimentConfig.for_reproduce() and REPRODUCE_DEFAULTS == {"order": 2, "plant": "rom"}
+    cfg = _config(parse(["reproduce", "--plant", "fem", "--order", "1"]), reproduce=True)
+    assert (cfg.order, cfg.plant) == (1, "fem") and cfg == ExperimentConfig()
+    cfg = _config(parse(["reproduce", "--hold-factor"]), reproduce=True)
+    assert (cfg.order, cfg.plant, cfg.hold_factor) == (2, "fem", True)
+    cfg = _config(parse(["run", "pi"]))
+    assert (cfg.order, cfg.plant) == (1, "fem")
 
 
 # ------------------------------------------------------------------------------ 5. config

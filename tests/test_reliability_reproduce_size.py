@@ -12,7 +12,10 @@ from softquad.experiments.reproduce import run_estimate
 
 def test_unbounded_reproduce_is_refused_before_its_folder_exists(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(["reproduce", "--level", "tiny", "-q", "--periodic-dt", "1e-9", "--out", str(out)])
+    code = main(
+        ["reproduce", "--level", "tiny", "--plant", "fem", "--order", "1", "-q"]
+        + ["--periodic-dt", "1e-9", "--out", str(out)]
+    )
     err = capsys.readouterr().err
     assert code == 2, err
     assert "run too large" in err and "--force" in err and "--periodic-dt" in err

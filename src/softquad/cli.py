@@ -22,10 +22,11 @@ from softquad.errors import ControlError, MaterialError, MeshError, SceneError, 
 BAD_INPUT = (SceneError, MeshError, MaterialError, ControlError)
 
 
-def _experiment_args(p: argparse.ArgumentParser) -> None:
+def _experiment_args(p: argparse.ArgumentParser, reproduce: bool = False) -> None:
     from softquad.experiments.config import ExperimentConfig
 
-    d = ExperimentConfig()  # the defaults live in one place: the config
+    # the defaults live in one place: the config (reproduce's own in REPRODUCE_DEFAULTS)
+    d = ExperimentConfig.for_reproduce() if reproduce else ExperimentConfig()
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>)")
     p.add_argument(
         "--resume",
@@ -188,12 +189,16 @@ _CONFIG_ARGS = (
 )
 
 
-def _config(args):
+def _config(args, reproduce: bool = False):
     from softquad.experiments.config import ExperimentConfig
 
     changes = {k: getattr(args, k) for k in _CONFIG_ARGS if getattr(args, k) is not None}
     if args.quadrants is not None:
         changes["quadrants"] = tuple(q.strip() for q in args.quadrants.split(",") if q.strip())
+    if reproduce:
+        if changes.get("hold_factor") and "plant" not in changes:
+            changes["plant"] = "fem"  # --hold-factor is a full-FEM option: it asks for that plant
+        return ExperimentConfig.for_reproduce(**changes)
     return ExperimentConfig(**changes)
 
 
@@ -208,7 +213,7 @@ def _out_dir(args) -> Path:
 def _cmd_reproduce(args, stages=("periodic", "pi")) -> int:
     from softquad.experiments.reproduce import reproduce
 
-    cfg = None if args.resume else _config(args)
+    cfg = None if args.resume else _config(args, reproduce=args.command == "reproduce")
     reproduce(
         _out_dir(args), cfg, resume=args.resume is not None, quiet=args.quiet, stages=stages, force=args.force
     )
@@ -252,8 +257,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"softquad {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("reproduce", help="run the paper's experiments and write a report")
-    _experiment_args(p)
+    p = sub.add_parser(
+        "reproduce",
+        help="run the paper's experiments and write a report (default: the coarse tet10 arm's "
+        "reduced model; --plant fem --order 1 for the full FEM on tet4)",
+    )
+    _experiment_args(p, reproduce=True)
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("run", help="run one of the paper's experiments")
     p.add_argument("name", choices=("periodic", "pi"))

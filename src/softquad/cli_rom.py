@@ -17,6 +17,7 @@ def add_rom_parser(subparsers) -> None:
     """Add the `rom` command to the `softquad` parser's subparsers."""
     from softquad.reduced.arm_rom import DEFAULT_BUILD as B
     from softquad.reduced.arm_rom import DEFAULT_TRAINING as T
+    from softquad.reduced.arm_rom import DEFAULT_TRAINING_ORDER2 as T2
 
     p = subparsers.add_parser("rom", help="build or inspect a reduced-order arm model")
     sub = p.add_subparsers(dest="rom_command", required=True)
@@ -30,8 +31,9 @@ def add_rom_parser(subparsers) -> None:
     b.add_argument(
         "--p-max-kpa",
         type=float,
-        default=T.p_max_pa / 1e3,
-        help=f"training pressures in [0, Pmax] kPa ({T.p_max_pa / 1e3:g})",
+        default=None,
+        help=f"training pressures in [0, Pmax] kPa ({T.p_max_pa / 1e3:g} for order 1, "
+        f"{T2.p_max_pa / 1e3:g} for order 2: the quadratic arm's cavities snap through near 62 kPa)",
     )
     b.add_argument("--seed", type=int, default=T.seed, help=f"random seed of the training inputs ({T.seed})")
     b.add_argument(
@@ -77,11 +79,12 @@ def add_rom_parser(subparsers) -> None:
 def _cmd_build(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from softquad.reduced.arm_rom import DEFAULT_BUILD, DEFAULT_TRAINING, build_arm_rom
+    from softquad.reduced.arm_rom import DEFAULT_BUILD, build_arm_rom, default_training
 
+    base = default_training(args.order)
     training = replace(
-        DEFAULT_TRAINING,
-        p_max_pa=args.p_max_kpa * 1e3,
+        base,
+        p_max_pa=base.p_max_pa if args.p_max_kpa is None else args.p_max_kpa * 1e3,
         seed=args.seed,
         n_sequences=args.sequences,
         sequence_s=args.sequence_s,

@@ -10,6 +10,15 @@ from softquad.errors import SceneError
 from softquad.paper import PAPER, PAPER_MAX_DY_M, QUADRANT_TARGETS_M
 
 
+#: What `softquad reproduce` changes from the config's defaults (issue 10: the paper's
+#: experiments on a converged discretisation). Quadratic tets on the coarse mesh are within
+#: 2.2 % of medium tet10 (docs/convergence.csv) where linear tets are 36 % from the next level;
+#: their full FEM costs about 2 s per implicit step here, so the experiments run on the mesh's
+#: reduced model (docs/reduced.md), whose error against the full FEM each run measures and
+#: reports. `softquad run` keeps the plain defaults (the full FEM on tet4).
+REPRODUCE_DEFAULTS: dict[str, object] = {"order": 2, "plant": "rom"}
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     level: str = "coarse"  # arm mesh level: tiny | coarse | medium | paper
@@ -110,6 +119,11 @@ class ExperimentConfig:
                 f"experiment config: unknown quadrants {unknown}; use {list(QUADRANT_TARGETS_M)}"
             )
         object.__setattr__(self, "quadrants", tuple(self.quadrants))
+
+    @classmethod
+    def for_reproduce(cls, **changes) -> ExperimentConfig:
+        """`softquad reproduce`'s configuration: REPRODUCE_DEFAULTS, then `changes`."""
+        return cls(**{**REPRODUCE_DEFAULTS, **changes})
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)

@@ -54,7 +54,8 @@ def convergence_cases(config: ExperimentConfig) -> list[tuple[str, int]]:
 
 def _solve(config: ExperimentConfig, level: str, order: int) -> ConvergenceCase:
     t0 = time.perf_counter()
-    plant = build_arm_plant(replace(config, level=level, order=order, n_arms=1))
+    # The full FEM whatever the run's plant: this is the check of the discretisation itself.
+    plant = build_arm_plant(replace(config, level=level, order=order, n_arms=1, plant="fem", rom=None))
     g = plant.equilibrium(load_steps=2)
     p = np.zeros(4)
     p[[c - 1 for c in LEFT_CAVITIES]] = LATERAL_PRESSURE_PA

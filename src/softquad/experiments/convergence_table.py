@@ -180,6 +180,7 @@ def convergence_section(
     ]
     for r, c in zip(rows, cases, strict=True):
         mark = " (this run)" if run is not None and (c["level"], c["order"]) == tuple(run) else ""
+        mark += " (stored)" if c.get("stored") else ""  # experiments.convergence_stored
         diff = "-" if math.isnan(r["diff_to_next_finer_pct"]) else f"{r['diff_to_next_finer_pct']:.1f}"
         ok = "-" if r["converged"] is None else ("yes" if r["converged"] else "no")
         lines.append(

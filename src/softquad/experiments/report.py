@@ -320,6 +320,8 @@ def write_report(out: Path, results: dict, asim, si) -> None:
         ]
     if results.get("convergence"):
         lines += [convergence_section(results["convergence"], run=(cfg["level"], cfg["order"])), ""]
+        if results.get("convergence_note"):
+            lines += [results["convergence_note"], ""]
     lines += [
         "## Units",
         "",

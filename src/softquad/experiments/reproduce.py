@@ -22,8 +22,7 @@ from softquad.errors import SceneError
 from softquad.experiments.arm_plant import ArmOutput, build_arm_plant, full_unknowns, is_rom, output_mesh
 from softquad.experiments.calibration import CalibrationResult, calibrate_pressure_scale
 from softquad.experiments.config import ExperimentConfig
-from softquad.experiments.convergence import convergence_cases
-from softquad.experiments.convergence_table import measure_convergence
+from softquad.experiments.convergence_stored import run_cases_with_stored
 from softquad.experiments.periodic import PeriodicSummary, run_periodic
 from softquad.experiments.pi_control import PISummary, run_pi_quadrant
 from softquad.experiments.rom_info import describe_plant, rom_check_pressures, rom_static_check
@@ -49,6 +48,15 @@ def load_state(path: Path) -> State:
         return State(d["positions"].copy(), d["velocities"].copy(), float(d["time"]))
 
 
+def refuse_non_empty(out: Path) -> None:
+    """A new run goes into a new or empty folder (an existing run is continued with --resume)."""
+    if out.exists() and any(out.iterdir()):
+        raise SceneError(
+            f"output folder {out} exists and is not empty; choose another --out, or continue "
+            f"that run with --resume {out}"
+        )
+
+
 def prepare_run_dir(out: Path, config: ExperimentConfig, resume: bool) -> ExperimentConfig:
     out = Path(out)
     cfg_path = out / "config.json"
@@ -59,11 +67,7 @@ def prepare_run_dir(out: Path, config: ExperimentConfig, resume: bool) -> Experi
                 "(start a new run with --out DIR)"
             )
         return ExperimentConfig.load(cfg_path)
-    if out.exists() and any(out.iterdir()):
-        raise SceneError(
-            f"output folder {out} exists and is not empty; choose another --out, or continue "
-            f"that run with --resume {out}"
-        )
+    refuse_non_empty(out)
     out.mkdir(parents=True, exist_ok=True)
     config.save(cfg_path)
     return config
@@ -136,13 +140,14 @@ def reproduce(
     out = Path(out)
     plant = None
     if not resume:
-        plant = build_arm_plant(config or ExperimentConfig(), show_progress=not quiet)
+        refuse_non_empty(out)  # before the plant: building a default ROM takes minutes
+        plant = build_arm_plant(config or ExperimentConfig.for_reproduce(), show_progress=not quiet)
         check_run_size(
-            run_estimate(config or ExperimentConfig(), plant, stages),
+            run_estimate(config or ExperimentConfig.for_reproduce(), plant, stages),
             force,
             "a larger --periodic-dt or --pi-fem-dt, fewer --periods or a shorter --pi-max-time",
         )
-    config = prepare_run_dir(out, config or ExperimentConfig(), resume)
+    config = prepare_run_dir(out, config or ExperimentConfig.for_reproduce(), resume)
     clean_temporaries(out)  # half-written files of a killed run (results are renamed into place)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -290,12 +295,16 @@ def reproduce(
                 quiet,
             )
     # 5. The discretisation check (FEM runs): resumable case by case from convergence.json.
-    if config.convergence and config.plant == "fem":
+    # (the full FEM whatever the plant; a finer level too large to solve comes from the arm's
+    # stored study when the run's own row agrees with it: experiments.convergence_stored)
+    if config.convergence:
         _log("discretisation check (static solves: the other element order, the next finer level) ...", quiet)
         t = time.perf_counter()
-        results["convergence"] = measure_convergence(
-            config, convergence_cases(config), out / "convergence.json", log=lambda s: _log(s, quiet)
+        results["convergence"], results["convergence_note"] = run_cases_with_stored(
+            config, out / "convergence.json", log=lambda s: _log(s, quiet)
         )
+        if results["convergence_note"]:
+            _log(f"  {results['convergence_note']}", quiet)
         timings["convergence_s"] = time.perf_counter() - t
     # 6. Figures and report.
     from softquad.experiments.report import write_report

@@ -45,9 +45,11 @@ __all__ = [
     "flight_rom",
     "DEFAULT_BUILD",
     "DEFAULT_TRAINING",
+    "DEFAULT_TRAINING_ORDER2",
     "build_arm_rom",
     "cached_arm_rom",
     "default_rom",
+    "default_training",
     "rom_cache_dir",
 ]
 
@@ -55,6 +57,16 @@ SNAPSHOTS = "snapshots.npz"
 #: Training of the default model: see TrainingConfig (Pmax 90 kPa covers the coarse arm's
 #: calibrated Pmax of 85.9 kPa, docs/arm-geometry.md).
 DEFAULT_TRAINING = TrainingConfig()
+#: Training of the default quadratic-tet (order 2) model: Pmax 60 kPa. The softer converged
+#: arm calibrates to 44.9 kPa per scene value, so the paper's Pmax of 1.3 values is 58.4 kPa,
+#: and its cavities pass a limit point (snap-through, no nearby equilibrium) at about 62 kPa
+#: (issue 10): static training levels at 90 kPa would fail after four halvings each.
+DEFAULT_TRAINING_ORDER2 = dataclasses.replace(DEFAULT_TRAINING, p_max_pa=60e3)
+
+
+def default_training(order: int) -> TrainingConfig:
+    """The default training set of the arm's default ROM at element order 1 or 2."""
+    return DEFAULT_TRAINING_ORDER2 if int(order) == 2 else DEFAULT_TRAINING
 DEFAULT_BUILD = BuildConfig()
 #: The flight ROM: the default set plus thrust up to 4 N (hover 2.45 N, 1.6x margin) in 4
 #: levels, both couple signs, and the thrust with the left (2, 4) and right (1, 3) pairs at
@@ -167,8 +179,10 @@ def default_rom(
 ) -> Path:
     """The default reduced model of the arm at (level, order): built on first use (minutes of
     full FEM runs, with a progress bar) and cached in rom_cache_dir(), keyed by the model hash
-    and the default settings. Returns its folder."""
-    return cached_arm_rom(rom_cache_dir(), level, order, materials, show_progress=show_progress)
+    and the default settings (default_training(order)). Returns its folder."""
+    return cached_arm_rom(
+        rom_cache_dir(), level, order, materials, training=default_training(order), show_progress=show_progress
+    )
 
 
 def flight_rom(
