@@ -145,6 +145,13 @@ def _experiment_args(p: argparse.ArgumentParser) -> None:
         help=f"PI: simulated time limit per quadrant in s ({d.pi_max_time_s})",
     )
     p.add_argument("--quadrants", help=f"PI: comma-separated quadrants ({','.join(d.quadrants)})")
+    p.add_argument(
+        "--pi-reference",
+        dest="pi_reference",
+        metavar="Q",
+        help="PI: run quadrant Q (one of --quadrants) again with the full FEM at every control step "
+        "(pi/Q-reference/) and report this run's PI scheme's error against it (none)",
+    )
     p.add_argument("--linear-solver", help="pardiso | scipy (default: the best available)")
     p.add_argument(
         "--hold-factor",
@@ -185,6 +192,7 @@ _CONFIG_ARGS = (
     "plant",
     "rom",
     "rom_check",
+    "pi_reference",
 )
 
 

@@ -54,6 +54,10 @@ class ExperimentConfig:
     # Stop early as unreachable when a cavity sits at Pmax and e_k has not improved by 1 % for
     # this long (the target lies outside what the bounded pressures can reach).
     pi_stall_s: float = 20.0  # converged once e_k = 0 (all demands in the deadband) this long
+    # The controller-rate reference (issue 10, item 2): this quadrant is run again with the full
+    # FEM at every control step (out/pi/<Q>-reference/), and the run's PI scheme is compared
+    # with it in the report (softquad.experiments.pi_reference). None: no reference run.
+    pi_reference: str | None = None
     # Discretisation check for the report: static gravity and lateral tip at the run's (level,
     # order), the other order and the next finer level (experiments.convergence_table)
     convergence: bool = True
@@ -110,6 +114,13 @@ class ExperimentConfig:
                 f"experiment config: unknown quadrants {unknown}; use {list(QUADRANT_TARGETS_M)}"
             )
         object.__setattr__(self, "quadrants", tuple(self.quadrants))
+        if self.pi_reference is not None and self.pi_reference not in self.quadrants:
+            first = self.quadrants[0] if self.quadrants else "Q1"
+            raise SceneError(
+                f"experiment config: pi_reference = {self.pi_reference!r} must be one of the run's "
+                f"quadrants {list(self.quadrants)}: use --pi-reference {first}, or add "
+                f"{self.pi_reference!r} to --quadrants"
+            )
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)

@@ -121,6 +121,12 @@ class PIStop:
         self.stalled = bool(saved["stalled"])
 
 
+def fem_substeps(pi_fem_dt_s: float, control_dt_s: float) -> int:
+    """Control steps per FEM step, round(pi_fem_dt_s / dt_c) and at least 1: with 1 the FEM is
+    advanced at every control step (the controller-rate reference, nothing predicted)."""
+    return max(1, int(round(pi_fem_dt_s / control_dt_s)))
+
+
 def run_pi_quadrant(
     plant: FemArmPlant | RomArmPlant,
     config: ExperimentConfig,
@@ -139,7 +145,7 @@ def run_pi_quadrant(
     ctrl = PerArmPI(params, target, n_cavities=plant.n_inputs)
     # Control steps per FEM step: every n_sub-th control step advances the plant (FEM); the
     # ROM is cheap enough to be stepped at every control step, with no predictor in between.
-    per_fem = max(1, int(round(cfg.pi_fem_dt_s / params.dt_s)))
+    per_fem = fem_substeps(cfg.pi_fem_dt_s, params.dt_s)
     n_sub = 1 if is_rom(plant) else per_fem
     h = n_sub * params.dt_s
     n_fem = int(np.ceil(cfg.pi_max_time_s / h))

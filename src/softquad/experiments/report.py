@@ -365,6 +365,10 @@ def write_report(out: Path, results: dict, asim, si) -> None:
                 + f" | {s['fem_steps']} | {s['wall_s']:.1f} |"
             )
         lines.append("")
+    if results.get("pi_reference"):
+        from softquad.experiments.pi_reference import comparison_section
+
+        lines += [comparison_section(results["pi_reference"])]
     if cfg.get("write_vtu", True):
         from softquad.experiments.report_media import write_animations
 
@@ -393,6 +397,14 @@ def write_report(out: Path, results: dict, asim, si) -> None:
         "",
         "- `config.json`: the configuration; `results.json`: every number above",
         "- `periodic/periodic.csv`, `pi/Q*/pi.csv`: time series (SI units in the column names)",
+        *(
+            [
+                f"- `pi/{results['pi_reference']['quadrant']}-reference/`: the controller-rate "
+                "reference (pi.csv, summary.json) and comparison.json"
+            ]
+            if results.get("pi_reference") and not results["pi_reference"].get("run_is_reference")
+            else []
+        ),
         "- `periodic/vtu/periodic.pvd`, `pi/Q*/vtu/pi.pvd`: deformed arm for ParaView "
         "(point data displacement_m, cavity_wall_pressure_pa; cell data region)",
         "",
