@@ -261,6 +261,7 @@ def test_report_has_the_reference_section(tiny_ref_run):
     text = (out / "report.md").read_text()
     assert "## PI at the controller's rate: error of this run's scheme" in text
     assert "`pi/Q1-reference/`" in text and "| max tip deviation |" in text
+    assert "a row every 60 control steps, at its FEM steps" in text  # 2 s / 33.3 ms
 
 
 def test_resume_does_not_rerun_the_reference(tiny_ref_run):

@@ -37,6 +37,7 @@ __all__ = [
     "comparison_section",
     "reference_config",
     "reference_scheme",
+    "rows_note",
     "run_is_reference",
     "run_scheme",
 ]
@@ -194,6 +195,14 @@ def _mm(v) -> str:
     return "-" if v is None else f"{v * 1e3:.3f}"
 
 
+def _pct(fraction: float) -> str:
+    return f"{fraction * 100:.3g} %"
+
+
+def _pa(v: float) -> str:
+    return f"{v / 1e3:.2f} kPa" if v >= 1e3 else f"{v:.3g} Pa"
+
+
 def comparison_section(info: dict) -> str:
     """The report's section "PI at the controller's rate: error of this run's scheme".
 
@@ -224,23 +233,26 @@ def comparison_section(info: dict) -> str:
         "",
         "| quantity | this run's scheme | reference |",
         "|---|---|---|",
-        f"| max tip deviation | {c['tip_dev_max_m'] * 1e3:.4f} mm = {c['tip_dev_max_rel'] * 100:.2f} % "
+        f"| max tip deviation | {c['tip_dev_max_m'] * 1e3:.3g} mm = {_pct(c['tip_dev_max_rel'])} "
         f"(at t = {c['time_of_tip_dev_max_s']:.2f} s) | 0 |",
-        f"| RMS tip deviation | {c['tip_dev_rms_m'] * 1e3:.4f} mm = {c['tip_dev_rms_rel'] * 100:.2f} % | 0 |",
+        f"| RMS tip deviation | {c['tip_dev_rms_m'] * 1e3:.3g} mm = {_pct(c['tip_dev_rms_rel'])} | 0 |",
         "| max pressure deviation P1..P4 | "
-        + ", ".join(f"{v / 1e3:.2f}" for v in c["pressure_dev_max_pa"])
-        + " kPa = "
-        + ", ".join(f"{v * 100:.2f}" for v in c["pressure_dev_max_rel"])
-        + " % of Pmax | 0 |",
+        + ", ".join(_pa(v) for v in c["pressure_dev_max_pa"])
+        + " = "
+        + ", ".join(_pct(v) for v in c["pressure_dev_max_rel"])
+        + " of Pmax | 0 |",
         f"| reached the deadband | {run_outcome} | {ref_outcome} |",
         f"| final e_k (mm) | {_mm(c['run_final_error_norm_m'])} | {_mm(c['ref_final_error_norm_m'])} |",
         f"| final \\|p* - p\\| (mm) | {_mm(c['run_final_position_error_m'])} | "
         f"{_mm(c['ref_final_position_error_m'])} |",
         "",
         f"Verdict: the maximum tip deviation is {verdict} the issue's {c['bar_rel'] * 100:g} % bar "
-        f"({c['tip_dev_max_rel'] * 100:.2f} %).",
+        f"({_pct(c['tip_dev_max_rel'])}). Each run's final row is where its own stop test ended it "
+        "(checked at its plant steps), so the final errors are at different times.",
         "",
     ]
+    if info.get("rows_note"):
+        lines += [info["rows_note"], ""]
     return "\n".join(lines)
 
 
@@ -275,6 +287,21 @@ def reference_scheme(control_dt_s: float) -> str:
     return (
         f"the full FEM advanced by converged implicit Euler at every control step "
         f"(dt_c = {control_dt_s * 1e3:.2f} ms, nothing predicted)"
+    )
+
+
+def rows_note(config: ExperimentConfig, control_dt_s: float) -> str | None:
+    """What the run's pi.csv rows show, when they are not the controller's every step."""
+    if config.plant == "rom":
+        n = config.output_every
+        return None if n == 1 else f"The run's pi.csv has a row every {n} control steps (--output-every)."
+    n = fem_substeps(config.pi_fem_dt_s, control_dt_s) * config.output_every
+    return (
+        f"The run's pi.csv has a row every {n} control steps, at its FEM steps, where its tip is the "
+        "FEM's: the deviation above is the closed loop's drift there. The tip the controller sees in "
+        "between (predicted, or held without the predictor) is not recorded; "
+        "`benchmarks/pi_predictor_rows.py` reruns the scheme with a row at every control step "
+        "(docs/calibration.md, PI at the controller's rate)."
     )
 
 

@@ -30,6 +30,7 @@ from softquad.experiments.pi_reference import (
     compare_pi,
     reference_config,
     reference_scheme,
+    rows_note,
     run_is_reference,
     run_scheme,
 )
@@ -158,6 +159,7 @@ def _pi_reference_stage(
         "quadrant": q,
         "scheme": run_scheme(config, params.dt_s),
         "reference_scheme": reference_scheme(params.dt_s),
+        "rows_note": rows_note(config, params.dt_s),
     }
     if run_is_reference(config, params.dt_s):
         _log(f"PI reference {q}: this run's scheme is the FEM at every control step already; skipped", quiet)
