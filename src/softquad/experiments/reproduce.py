@@ -204,8 +204,8 @@ def _pi_reference_stage(
     write_json(rdir / "comparison.json", {**info, "comparison": cmp.to_dict()})
     info["comparison"] = cmp.to_dict()
     _log(
-        f"PI reference {q}: max tip deviation {cmp.tip_dev_max_m * 1e3:.3f} mm = "
-        f"{cmp.tip_dev_max_rel * 100:.2f} % of the reference's excursion "
+        f"PI reference {q}: max tip deviation {cmp.tip_dev_max_m * 1e3:.3g} mm = "
+        f"{cmp.tip_dev_max_rel * 100:.3g} % of the reference's excursion "
         f"({'within' if cmp.passed else 'outside'} the 2 % bar)",
         quiet,
     )
