@@ -315,3 +315,25 @@ def test_rom_run_gets_a_fem_reference_with_its_own_gravity(tmp_path, request):
     assert c["rows"] == int(np.ceil(6.0 / params.dt_s)) + 1  # the ROM's rows: every control step
     assert "ROM" in results["pi_reference"]["scheme"]
     assert json.loads((rdir / "summary.json").read_text())["fem_dt_s"] == pytest.approx(params.dt_s)
+
+
+def test_run_estimate_counts_the_reference_steps():
+    """The size check before a run counts the reference's steps: one per control step."""
+    from softquad.experiments.reproduce import run_estimate
+
+    cfg = replace(TINY, pi_reference=None)
+    plant = build_arm_plant(cfg)
+    base, with_ref = run_estimate(cfg, plant, ("pi",)), run_estimate(TINY, plant, ("pi",))
+    n_ref = int(np.ceil(20.0 / pi_params(3e4)[0].dt_s))  # 600 control steps of 33.3 ms
+    assert with_ref.n_steps - base.n_steps == n_ref == 600 and with_ref.csv_rows - base.csv_rows == 601
+    assert with_ref.vtu_files == base.vtu_files
+
+
+def test_cli_refuses_a_reference_outside_the_quadrants(tmp_path, capsys):
+    from softquad.cli import main
+
+    argv = ["run", "pi", "--level", "tiny", "--quadrants", "Q1", "--pi-reference", "Q2"]
+    assert main([*argv, "--out", str(tmp_path / "run"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "pi_reference = 'Q2'" in err and "--pi-reference Q1" in err
+    assert not (tmp_path / "run").exists()

@@ -2,7 +2,9 @@
 
 Stages (each written to disk as it finishes, so `--resume DIR` continues where a run stopped):
 gravity equilibrium -> pressure-scale calibration -> (ROM plant: a static check against the
-full FEM) -> periodic experiment -> PI experiment in each quadrant -> figures and report.md.
+full FEM) -> periodic experiment -> PI experiment in each quadrant -> (pi_reference: that
+quadrant again with the full FEM at every control step, and the run's error against it;
+softquad.experiments.pi_reference) -> figures and report.md.
 The plant is the full FEM (config.plant "fem") or the reduced model ("rom"); with the ROM the
 gravity state and the calibration are the ROM's own, so the run is self-consistent.
 """
