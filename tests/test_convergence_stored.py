@@ -104,6 +104,10 @@ def test_the_packaged_study_is_the_default_arms():
     assert {"measured", "command", "cases"} <= set(study)
     row = next(c for c in study["cases"] if (c["level"], c["order"]) == ("coarse", 1))
     fresh = _solve(ExperimentConfig(), "coarse", 1)
-    got = {"unknowns": fresh.unknowns, "gravity_tip_m": fresh.gravity_tip_m, "lateral_tip_m": fresh.lateral_tip_m}
+    got = {
+        "unknowns": fresh.unknowns,
+        "gravity_tip_m": fresh.gravity_tip_m,
+        "lateral_tip_m": fresh.lateral_tip_m,
+    }
     assert cs.agrees(got, row), (np.asarray(fresh.lateral_tip_m), np.asarray(row["lateral_tip_m"]))
     assert {(c["level"], c["order"]) for c in study["cases"]} >= cs.STORED_ONLY - {("paper", 2)}

@@ -9,7 +9,6 @@ from pathlib import Path
 from softquad.errors import SceneError
 from softquad.paper import PAPER, PAPER_MAX_DY_M, QUADRANT_TARGETS_M
 
-
 #: What `softquad reproduce` changes from the config's defaults (issue 10: the paper's
 #: experiments on a converged discretisation). Quadratic tets on the coarse mesh are within
 #: 2.2 % of medium tet10 (docs/convergence.csv) where linear tets are 36 % from the next level;

@@ -15,7 +15,7 @@ the report says why. Every stored row is marked "stored" in convergence.json and
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 
@@ -95,4 +95,3 @@ def run_cases_with_stored(
         f"not solved in this run; the run's own {own['level']} tet{4 if own['order'] == 1 else 10} "
         f"row agrees with the study's to {AGREEMENT:g} relative, so the study is for this arm."
     )
-

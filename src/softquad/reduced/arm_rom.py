@@ -67,6 +67,8 @@ DEFAULT_TRAINING_ORDER2 = dataclasses.replace(DEFAULT_TRAINING, p_max_pa=60e3)
 def default_training(order: int) -> TrainingConfig:
     """The default training set of the arm's default ROM at element order 1 or 2."""
     return DEFAULT_TRAINING_ORDER2 if int(order) == 2 else DEFAULT_TRAINING
+
+
 DEFAULT_BUILD = BuildConfig()
 #: The flight ROM: the default set plus thrust up to 4 N (hover 2.45 N, 1.6x margin) in 4
 #: levels, both couple signs, and the thrust with the left (2, 4) and right (1, 3) pairs at
@@ -181,7 +183,12 @@ def default_rom(
     full FEM runs, with a progress bar) and cached in rom_cache_dir(), keyed by the model hash
     and the default settings (default_training(order)). Returns its folder."""
     return cached_arm_rom(
-        rom_cache_dir(), level, order, materials, training=default_training(order), show_progress=show_progress
+        rom_cache_dir(),
+        level,
+        order,
+        materials,
+        training=default_training(order),
+        show_progress=show_progress,
     )
 
 
