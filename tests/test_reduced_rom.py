@@ -224,3 +224,24 @@ def test_four_arms_feel_the_hub_acceleration_in_their_own_frames(plant, rom_dir)
     # The reconstructed scene projects back onto the same reduced coordinates.
     a, _ = p4.reduced_from_state(p4.state)
     np.testing.assert_allclose(a, p4.a, rtol=0, atol=1e-9 * np.abs(p4.a).max())
+
+
+def test_new_build_settings_reuse_the_cached_snapshots(request, rom_dir, monkeypatch):
+    """Another POD/ECSW setting on the same training re-uses the cached model's snapshots (the
+    FEM runs are deterministic), so a tolerance change costs seconds, not the training runs."""
+    import softquad.reduced.arm_rom as arm_rom
+
+    def no_training(*a, **k):
+        raise AssertionError("the training runs were repeated")
+
+    monkeypatch.setattr(arm_rom, "collect_snapshots", no_training)
+    root = request.config.cache.mkdir("softquad_tiny_rom")
+    other = BuildConfig(pod_tolerance=1e-5, ecsw_tolerance=2e-3, wall_tolerance=2e-3)
+    again = cached_arm_rom(root, "tiny", 1, training=TINY_TRAINING, build=other, show_progress=False)
+    assert again != rom_dir
+    with np.load(rom_dir + "/" + SNAPSHOTS) as a, np.load(again / SNAPSHOTS) as b:
+        np.testing.assert_array_equal(a["u"], b["u"])
+        np.testing.assert_array_equal(a["pressures_pa"], b["pressures_pa"])
+    first, second = load_reduced_model(rom_dir), load_reduced_model(again)
+    assert second.pod_tolerance == 1e-5 and second.n_modes < first.n_modes
+    assert second.training["runs"] == first.training["runs"]

@@ -16,6 +16,7 @@ __all__ = ["add_rom_parser"]
 def add_rom_parser(subparsers) -> None:
     """Add the `rom` command to the `softquad` parser's subparsers."""
     from softquad.reduced.arm_rom import DEFAULT_BUILD as B
+    from softquad.reduced.arm_rom import DEFAULT_BUILD_ORDER2 as B2
     from softquad.reduced.arm_rom import DEFAULT_TRAINING as T
     from softquad.reduced.arm_rom import DEFAULT_TRAINING_ORDER2 as T2
 
@@ -58,15 +59,22 @@ def add_rom_parser(subparsers) -> None:
     b.add_argument(
         "--pod-tolerance",
         type=float,
-        default=B.pod_tolerance,
-        help=f"POD energy tolerance ({B.pod_tolerance:g})",
+        default=None,
+        help=f"POD energy tolerance ({B.pod_tolerance:g} for order 1, {B2.pod_tolerance:g} for order 2)",
     )
     b.add_argument("--max-modes", type=int, default=B.max_modes, help="cap on the number of modes (none)")
     b.add_argument(
         "--ecsw-tolerance",
         type=float,
-        default=B.ecsw_tolerance,
-        help=f"ECSW relative residual ({B.ecsw_tolerance:g})",
+        default=None,
+        help=f"ECSW relative residual of the element fit ({B.ecsw_tolerance:g})",
+    )
+    b.add_argument(
+        "--wall-tolerance",
+        type=float,
+        default=None,
+        help=f"ECSW relative residual of each cavity's wall fit ({B.wall_tolerance:g} for order 1, "
+        f"{B2.wall_tolerance:g} for order 2)",
     )
     b.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress output")
@@ -79,7 +87,7 @@ def add_rom_parser(subparsers) -> None:
 def _cmd_build(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from softquad.reduced.arm_rom import DEFAULT_BUILD, build_arm_rom, default_training
+    from softquad.reduced.arm_rom import build_arm_rom, default_build, default_training
 
     base = default_training(args.order)
     training = replace(
@@ -92,11 +100,15 @@ def _cmd_build(args: argparse.Namespace) -> int:
         n_hub_sequences=args.hub_sequences,
         workers=args.workers,
     )
+    given = {
+        "pod_tolerance": args.pod_tolerance,
+        "ecsw_tolerance": args.ecsw_tolerance,
+        "wall_tolerance": args.wall_tolerance,
+    }
     build = replace(
-        DEFAULT_BUILD,
-        pod_tolerance=args.pod_tolerance,
+        default_build(args.order),
         max_modes=args.max_modes,
-        ecsw_tolerance=args.ecsw_tolerance,
+        **{k: v for k, v in given.items() if v is not None},
     )
     out = build_arm_rom(
         args.level,

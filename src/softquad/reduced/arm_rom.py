@@ -44,6 +44,8 @@ __all__ = [
     "FLIGHT_TRAINING",
     "flight_rom",
     "DEFAULT_BUILD",
+    "DEFAULT_BUILD_ORDER2",
+    "default_build",
     "DEFAULT_TRAINING",
     "DEFAULT_TRAINING_ORDER2",
     "build_arm_rom",
@@ -57,6 +59,7 @@ SNAPSHOTS = "snapshots.npz"
 #: Training of the default model: see TrainingConfig (Pmax 90 kPa covers the coarse arm's
 #: calibrated Pmax of 85.9 kPa, docs/arm-geometry.md).
 DEFAULT_TRAINING = TrainingConfig()
+DEFAULT_BUILD = BuildConfig()
 #: Training of the default quadratic-tet (order 2) model: Pmax 60 kPa. The softer converged
 #: arm calibrates to 44.9 kPa per scene value, so the paper's Pmax of 1.3 values is 58.4 kPa,
 #: and its cavities pass a limit point (snap-through, no nearby equilibrium) at about 62 kPa
@@ -64,12 +67,26 @@ DEFAULT_TRAINING = TrainingConfig()
 DEFAULT_TRAINING_ORDER2 = dataclasses.replace(DEFAULT_TRAINING, p_max_pa=60e3)
 
 
+#: Build of the default order-2 model: POD to 1e-8 of the snapshot energy (51 modes on the
+#: coarse arm) and the cavity walls' ECSW fit to 1e-3. Measured against the full FEM's static
+#: equilibria (gravity, P0 in all cavities, the periodic extreme at 59.9 kPa), tip errors:
+#: 14.2 / 4.7 / 8.2 % with the order-1 defaults (25 modes, walls 5e-3); 1.5 / 2.9 / 3.1 % with
+#: POD 1e-8 alone; 1.5 / 1.0 / 1.0 % with the walls at 1e-3 too. The element fit at 2e-3 did
+#: not help (the error was in the pressure load) and POD 1e-9 (68 modes) was worse at the
+#: extreme (4.5 %): docs/reduced.md, "The quadratic arm's model".
+DEFAULT_BUILD_ORDER2 = dataclasses.replace(DEFAULT_BUILD, pod_tolerance=1e-8, wall_tolerance=1e-3)
+
+
 def default_training(order: int) -> TrainingConfig:
     """The default training set of the arm's default ROM at element order 1 or 2."""
     return DEFAULT_TRAINING_ORDER2 if int(order) == 2 else DEFAULT_TRAINING
 
 
-DEFAULT_BUILD = BuildConfig()
+def default_build(order: int) -> BuildConfig:
+    """The default build settings of the arm's default ROM at element order 1 or 2."""
+    return DEFAULT_BUILD_ORDER2 if int(order) == 2 else DEFAULT_BUILD
+
+
 #: The flight ROM: the default set plus thrust up to 4 N (hover 2.45 N, 1.6x margin) in 4
 #: levels, both couple signs, and the thrust with the left (2, 4) and right (1, 3) pairs at
 #: Pmax/2 (module doc).
@@ -118,10 +135,15 @@ def build_arm_rom(
         unit="run",
         disable=not show_progress,
     )
-    snaps = _reuse_snapshots(arm, training, bar) or collect_snapshots(arm, training, progress=bar)
+    system = _arm_system(arm)
+    model_hash = system_model_hash(system).total
+    # model folders beside `out` (a cached_arm_rom root) and in the default cache
+    roots = list(dict.fromkeys([out.resolve().parent, rom_cache_dir().resolve()]))
+    snaps = _reuse_snapshots(arm, training, bar, model_hash, roots) or collect_snapshots(
+        arm, training, progress=bar
+    )
     bar.close()
     t_snap = time.perf_counter() - t0
-    system = _arm_system(arm)
     meta = {
         "arm": asdict(arm),
         "inputs": training.to_json(),
@@ -181,13 +203,15 @@ def default_rom(
 ) -> Path:
     """The default reduced model of the arm at (level, order): built on first use (minutes of
     full FEM runs, with a progress bar) and cached in rom_cache_dir(), keyed by the model hash
-    and the default settings (default_training(order)). Returns its folder."""
+    and the default settings (default_training(order), default_build(order)). Returns its
+    folder."""
     return cached_arm_rom(
         rom_cache_dir(),
         level,
         order,
         materials,
         training=default_training(order),
+        build=default_build(order),
         show_progress=show_progress,
     )
 
@@ -202,31 +226,54 @@ def flight_rom(
     )
 
 
-def _reuse_snapshots(arm: ArmSpec, training: TrainingConfig, bar):
-    """With tip-load runs: the snapshots of the same training without them, from the cached
-    model of that training (any build settings), plus the tip-load runs; None if not cached."""
-    if not training.tip_levels:
-        return None
+def _cached_snapshots(arm: ArmSpec, training: TrainingConfig, model_hash: str, roots: list[Path]):
+    """The snapshots (and run records) of a model folder under one of `roots` for this arm's
+    full model (hash) with exactly this training, whatever its build settings; None if none."""
     from softquad.reduced.training import Snapshots
 
-    base = dataclasses.replace(training, tip_levels=0)
-    key = json.dumps({"arm": asdict(arm), "training": base.to_json()}, sort_keys=True)
-    for folder in sorted(rom_cache_dir().glob(f"arm-{arm.level}-o{arm.order}-*")):
+    key = json.dumps({"arm": asdict(arm), "training": training.to_json()}, sort_keys=True)
+    pattern = f"arm-{arm.level}-o{arm.order}-{model_hash[:16]}-*"
+    for folder in [f for root in roots for f in sorted(root.glob(pattern))]:
         meta_file = folder / "rom.json"
         if not (meta_file.is_file() and (folder / SNAPSHOTS).is_file()):
             continue
         meta = json.loads(meta_file.read_text()).get("training", {})
         if json.dumps({"arm": meta.get("arm"), "training": meta.get("inputs")}, sort_keys=True) != key:
             continue
-        old = np.load(folder / SNAPSHOTS)
-        tips = collect_snapshots(arm, training, progress=bar, kinds={"tip"})
-        runs = list(meta.get("runs", [])) + tips.runs
-        return Snapshots(
-            u=np.concatenate([old["u"], tips.u]),
-            run=np.concatenate([old["run"], tips.run]),
-            time_s=np.concatenate([old["time_s"], tips.time_s]),
-            pressures_pa=np.concatenate([old["pressures_pa"], tips.pressures_pa]),
-            acceleration_mps2=np.concatenate([old["acceleration_mps2"], tips.acceleration_mps2]),
-            runs=runs,
-        )
+        with np.load(folder / SNAPSHOTS) as old:
+            return Snapshots(
+                u=old["u"].copy(),
+                run=old["run"].copy(),
+                time_s=old["time_s"].copy(),
+                pressures_pa=old["pressures_pa"].copy(),
+                acceleration_mps2=old["acceleration_mps2"].copy(),
+                runs=list(meta.get("runs", [])),
+            )
     return None
+
+
+def _reuse_snapshots(arm: ArmSpec, training: TrainingConfig, bar, model_hash: str, roots: list[Path]):
+    """Snapshots from the cache instead of full FEM runs (they are deterministic): those of a
+    cached model with the same training (only the build settings differ: a new POD or ECSW
+    tolerance does not rerun the FEM); else, with tip-load runs, those of the same training
+    without them plus the tip-load runs; None when neither is cached."""
+    same = _cached_snapshots(arm, training, model_hash, roots)
+    if same is not None:
+        bar.update(len(training_runs(training)))
+        return same
+    if not training.tip_levels:
+        return None
+    from softquad.reduced.training import Snapshots
+
+    old = _cached_snapshots(arm, dataclasses.replace(training, tip_levels=0), model_hash, roots)
+    if old is None:
+        return None
+    tips = collect_snapshots(arm, training, progress=bar, kinds={"tip"})
+    return Snapshots(
+        u=np.concatenate([old.u, tips.u]),
+        run=np.concatenate([old.run, tips.run]),
+        time_s=np.concatenate([old.time_s, tips.time_s]),
+        pressures_pa=np.concatenate([old.pressures_pa, tips.pressures_pa]),
+        acceleration_mps2=np.concatenate([old.acceleration_mps2, tips.acceleration_mps2]),
+        runs=old.runs + tips.runs,
+    )
