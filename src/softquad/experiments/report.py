@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -147,24 +148,27 @@ def _plant_section(plant: dict) -> list[str]:
     ]
     doc = plant.get("documented_accuracy")
     if doc:
+        model = plant.get("documented_accuracy_model", "the default coarse order-1 ROM")
         out += [
-            "Measured for this model (the default coarse order-1 ROM) against the full FEM on the "
-            "same mesh and dt, on inputs held out of its training (docs/reduced.md): tip error in % "
-            "of the largest tip excursion, volume error max |V_rom / V_fem - 1|.",
+            f"Measured for this model ({model}) against the full FEM on the same mesh and dt, on "
+            "inputs held out of its training (docs/reduced.md): tip error in % of the largest tip "
+            "excursion, volume error max |V_rom / V_fem - 1|.",
             "",
             "| case | excursion | tip error max | tip error RMS | volume error max |",
             "|---|---|---|---|---|",
         ]
         out += [
             f"| {r['case']} | {r['excursion_m'] * 1e3:.1f} mm | {r['tip_error_max_pct']:.2f} % | "
-            f"{r['tip_error_rms_pct']:.2f} % | {r['volume_error_max_pct']:.2f} % |"
+            f"{r['tip_error_rms_pct']:.2f} % | "
+            + ("-" if math.isnan(r["volume_error_max_pct"]) else f"{r['volume_error_max_pct']:.2f} %")
+            + " |"
             for r in doc
         ]
         out.append("")
     else:
         out += [
-            "This is not the default coarse order-1 ROM, whose dynamic error docs/reduced.md "
-            "measured; only the static check below applies to it.",
+            "This is not one of the default coarse ROMs (order 1 or 2), whose dynamic error "
+            "docs/reduced.md measured; only the static check below applies to it.",
             "",
         ]
     check = plant.get("check")

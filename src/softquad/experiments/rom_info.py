@@ -23,7 +23,13 @@ from softquad.errors import ConvergenceError
 from softquad.experiments.config import ExperimentConfig
 from softquad.model.state import State
 
-__all__ = ["DEFAULT_ROM_ACCURACY", "describe_plant", "rom_check_pressures", "rom_static_check"]
+__all__ = [
+    "DEFAULT_ROM_ACCURACY",
+    "DEFAULT_ROM_ACCURACY_ORDER2",
+    "describe_plant",
+    "rom_check_pressures",
+    "rom_static_check",
+]
 
 #: Measured accuracy of the default coarse order-1 ROM (25 modes, ECSW 5e-3) against the full
 #: FEM on the same mesh and dt, held-out inputs (docs/reduced.md, bench_rom.py accuracy):
@@ -36,16 +42,34 @@ DEFAULT_ROM_ACCURACY: tuple[tuple[str, float, float, float, float], ...] = (
 )
 
 
-def _is_default_rom(rom, arm: dict) -> bool:
-    """Whether `rom` was built with the default settings for the coarse order-1 paper arm (the
-    model whose accuracy docs/reduced.md measured)."""
-    from softquad.reduced.arm_rom import DEFAULT_BUILD, DEFAULT_TRAINING
+#: The same for the default coarse order-2 ROM (51 modes, walls 1e-3; the `softquad reproduce`
+#: default) against the full coarse tet10 FEM at the ROM run's pressure scale (45.0 kPa per
+#: value): `python benchmarks/rom_vs_fem.py` (its docstring has the FEM runs' commands). The PI
+#: reference is the FEM at every control step, cut short: the case names the range compared.
+DEFAULT_ROM_ACCURACY_ORDER2: tuple[tuple[str, float, float, float, float], ...] = ()
 
+#: The tables by (level, order) of the default models.
+_DOCUMENTED: dict[tuple[str, int], tuple[tuple[str, float, float, float, float], ...]] = {
+    ("coarse", 1): DEFAULT_ROM_ACCURACY,
+    ("coarse", 2): DEFAULT_ROM_ACCURACY_ORDER2,
+}
+
+
+def _is_default_rom(rom, arm: dict) -> bool:
+    """Whether `rom` was built with the default settings (arm_rom.default_training / default_build)
+    for a coarse paper arm of an order whose accuracy docs/reduced.md measured."""
+    from softquad.reduced.arm_rom import default_build, default_training
+
+    order = arm.get("order")
+    if not (arm.get("level") == "coarse" and arm.get("materials") == "paper" and order in (1, 2)):
+        return False
+    build = default_build(order)
+    built = rom.training.get("build", {})
     return (
-        arm == {"level": "coarse", "order": 1, "materials": "paper"}
-        and rom.training.get("inputs") == DEFAULT_TRAINING.to_json()
-        and rom.pod_tolerance == DEFAULT_BUILD.pod_tolerance
-        and rom.ecsw_tolerance == DEFAULT_BUILD.ecsw_tolerance
+        rom.training.get("inputs") == default_training(order).to_json()
+        and rom.pod_tolerance == build.pod_tolerance
+        and rom.ecsw_tolerance == build.ecsw_tolerance
+        and built.get("wall_tolerance", build.wall_tolerance) == build.wall_tolerance
     )
 
 
@@ -88,7 +112,9 @@ def describe_plant(plant, config: ExperimentConfig) -> dict:
             f"Euler with Newton on the modes; {folder}"
         ),
     }
-    if default:
+    table = _DOCUMENTED.get((str(arm.get("level")), int(arm.get("order", 0))), ()) if default else ()
+    if table:
+        info["documented_accuracy_model"] = f"the default coarse order-{arm['order']} ROM"
         info["documented_accuracy"] = [
             {
                 "case": c,
@@ -97,7 +123,7 @@ def describe_plant(plant, config: ExperimentConfig) -> dict:
                 "tip_error_rms_pct": r,
                 "volume_error_max_pct": v,
             }
-            for c, e, m, r, v in DEFAULT_ROM_ACCURACY
+            for c, e, m, r, v in table
         ]
     return info
 
