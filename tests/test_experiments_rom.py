@@ -239,3 +239,31 @@ def test_cli_rom_info_is_wired(rom_dir, capsys):
     assert main(["rom", "info", rom_dir]) == 0
     rom = load_reduced_model(rom_dir)
     assert f"{rom.n_modes} modes of {rom.n_reduced} unknowns" in capsys.readouterr().out
+
+
+def test_the_default_models_are_recognised_by_their_settings():
+    """The documented accuracy goes with the default coarse model of each order: its training
+    and build settings, not its folder; any other setting gets none."""
+    from types import SimpleNamespace
+
+    from softquad.experiments.rom_info import _is_default_rom
+    from softquad.reduced.arm_rom import default_build, default_training
+
+    def fake(order, **build_changes):
+        b = replace(default_build(order), **build_changes)
+        training = {
+            "inputs": default_training(order).to_json(),
+            "build": {"wall_tolerance": b.wall_tolerance},
+        }
+        return SimpleNamespace(
+            training=training, pod_tolerance=b.pod_tolerance, ecsw_tolerance=b.ecsw_tolerance
+        )
+
+    for order in (1, 2):
+        arm = {"level": "coarse", "order": order, "materials": "paper"}
+        assert _is_default_rom(fake(order), arm)
+        assert not _is_default_rom(fake(order, wall_tolerance=0.004), arm)
+        assert not _is_default_rom(fake(order, pod_tolerance=1e-4), arm)
+        assert not _is_default_rom(fake(order), {**arm, "level": "tiny"})
+    # the order-2 model is not the order-1 one: its training is to 60 kPa
+    assert not _is_default_rom(fake(2), {"level": "coarse", "order": 1, "materials": "paper"})
