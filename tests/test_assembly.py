@@ -239,3 +239,17 @@ def test_numpy_fallback_without_numba():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_sorted_unique_is_numpys_unique():
+    """The assembler's pattern keys go through csr_map.sorted_unique (one sort and a mask,
+    instead of NumPy 2.4's slow hash path): the same values, ascending, for any integer input."""
+    from softquad.fem.csr_map import sorted_unique
+
+    rng = np.random.default_rng(3)
+    for n, hi in ((0, 5), (1, 5), (7, 3), (10_000, 50), (200_000, 10**12)):
+        x = rng.integers(-hi, hi, size=n).astype(np.int64)
+        got = sorted_unique(x)
+        np.testing.assert_array_equal(got, np.unique(x))
+        assert got.dtype == np.int64
+    np.testing.assert_array_equal(sorted_unique(np.array([[3, 1], [3, 2]])), [1, 2, 3])

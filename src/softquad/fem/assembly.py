@@ -18,7 +18,15 @@ import scipy.sparse as sp
 from softquad.constraints.dofmap import DofMap
 from softquad.errors import SoftquadError
 from softquad.fem import scatter
-from softquad.fem.csr_map import SETUP_CHUNK, BlockMap, condensation, pair_keys, place, scatter_operators
+from softquad.fem.csr_map import (
+    SETUP_CHUNK,
+    BlockMap,
+    condensation,
+    pair_keys,
+    place,
+    scatter_operators,
+    sorted_unique,
+)
 from softquad.fem.kernels import HAVE_NUMBA
 
 __all__ = ["BlockMap", "ReducedAssembler", "scatter_operators"]
@@ -43,8 +51,8 @@ class ReducedAssembler:
             bm = condensation(dofs, T, n)
             self.maps[name] = bm
             for lo in range(0, bm.n_elements, SETUP_CHUNK):
-                keys.append(np.unique(pair_keys(bm, lo, min(lo + SETUP_CHUNK, bm.n_elements), n)[0]))
-        ukeys = np.unique(np.concatenate(keys))
+                keys.append(sorted_unique(pair_keys(bm, lo, min(lo + SETUP_CHUNK, bm.n_elements), n)[0]))
+        ukeys = sorted_unique(np.concatenate(keys))
         del keys
         rows, cols = ukeys // n, ukeys % n
         self.n = n
