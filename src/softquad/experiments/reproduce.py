@@ -27,17 +27,10 @@ from softquad.experiments.config import ExperimentConfig
 from softquad.experiments.convergence_stored import run_cases_with_stored
 from softquad.experiments.periodic import PeriodicSummary, run_periodic
 from softquad.experiments.pi_control import PISummary, run_pi_quadrant
-from softquad.experiments.pi_reference import (
-    compare_pi,
-    reference_config,
-    reference_scheme,
-    rows_note,
-    run_is_reference,
-    run_scheme,
-)
+from softquad.experiments.pi_reference_stage import pi_reference_stage
 from softquad.experiments.rom_info import describe_plant, rom_check_pressures, rom_static_check
-from softquad.files import atomic_path, clean_temporaries, write_json
-from softquad.model.state import State
+from softquad.experiments.state_io import load_state, save_state
+from softquad.files import clean_temporaries, write_json
 from softquad.paper import PAPER_MESH_COUNTS, QUADRANT_TARGETS_M, PaperParametersSI, paper_parameters_si
 from softquad.simulate.budget import RunEstimate, check_run_size, csv_row_bytes, vtu_bytes
 
@@ -45,17 +38,6 @@ from softquad.simulate.budget import RunEstimate, check_run_size, csv_row_bytes,
 def _log(msg: str, quiet: bool) -> None:
     if not quiet:
         print(msg, flush=True)
-
-
-def save_state(path: Path, state: State) -> None:
-    """The gravity equilibrium of a run (positions, velocities, time), atomically."""
-    with atomic_path(path) as tmp:
-        np.savez(tmp, positions=state.positions, velocities=state.velocities, time=state.time)
-
-
-def load_state(path: Path) -> State:
-    with np.load(path, allow_pickle=False) as d:
-        return State(d["positions"].copy(), d["velocities"].copy(), float(d["time"]))
 
 
 def refuse_non_empty(out: Path) -> None:
@@ -142,80 +124,6 @@ def run_estimate(config: ExperimentConfig, plant, stages) -> RunEstimate:
     if not config.write_vtu:
         vtus = 0
     return RunEstimate(steps, rows, rows * csv_row_bytes(16), vtus, vtus * per_vtu)
-
-
-def _pi_reference_stage(
-    out: Path,
-    config: ExperimentConfig,
-    plant,
-    params: PIParams,
-    gstate: State,
-    pis: dict,
-    resume,
-    quiet,
-    timings,
-) -> dict:
-    """Run config.pi_reference's quadrant with the full FEM at every control step into
-    out/pi/<Q>-reference/ (skipped when its summary.json exists, or when the run's own scheme is
-    that already), and compare the run's quadrant with it (softquad.experiments.pi_reference)."""
-    q = config.pi_reference
-    assert q is not None
-    run_dir = out / "pi" / q
-    info: dict = {
-        "quadrant": q,
-        "scheme": run_scheme(config, params.dt_s),
-        "reference_scheme": reference_scheme(params.dt_s),
-        "rows_note": rows_note(config, params.dt_s),
-    }
-    if run_is_reference(config, params.dt_s):
-        _log(f"PI reference {q}: this run's scheme is the FEM at every control step already; skipped", quiet)
-        info["run_is_reference"] = True
-        run_csv = run_dir / "pi.csv"
-        info["comparison"] = compare_pi(run_csv, run_csv, params.p_max_pa).to_dict()
-        return info
-    rdir = out / "pi" / f"{q}-reference"
-    spath = rdir / "summary.json"
-    if not spath.exists():
-        t = time.perf_counter()
-        rcfg = reference_config(config, params.dt_s)
-        if config.plant == "fem" and config.hold_factor:
-            rplant, rgrav = plant, gstate  # the run's FEM plant is the reference's already
-        else:
-            rplant = build_arm_plant(rcfg, show_progress=not quiet)
-            if config.plant == "fem":
-                rgrav = gstate  # the same FEM: the same gravity equilibrium
-            else:  # the ROM's gravity state is the ROM's own: the FEM needs its own
-                g_path = rdir / "gravity_state.npz"
-                if g_path.exists():
-                    rgrav = load_state(g_path)
-                else:
-                    rdir.mkdir(parents=True, exist_ok=True)
-                    rgrav = rplant.equilibrium(load_steps=2)
-                    save_state(g_path, rgrav)
-        _log(f"PI reference {q}: {info['reference_scheme']} ...", quiet)
-        s = run_pi_quadrant(
-            rplant,
-            rcfg,
-            params,
-            q,
-            QUADRANT_TARGETS_M[q],
-            rdir,
-            rgrav,
-            resume=resume,
-            show_progress=not quiet,
-        )
-        write_json(spath, s.to_dict())
-        timings["pi_reference_s"] = time.perf_counter() - t
-    cmp = compare_pi(run_dir / "pi.csv", rdir / "pi.csv", params.p_max_pa, run_summary=pis[q])
-    write_json(rdir / "comparison.json", {**info, "comparison": cmp.to_dict()})
-    info["comparison"] = cmp.to_dict()
-    _log(
-        f"PI reference {q}: max tip deviation {cmp.tip_dev_max_m * 1e3:.3g} mm = "
-        f"{cmp.tip_dev_max_rel * 100:.3g} % of the reference's excursion "
-        f"({'within' if cmp.passed else 'outside'} the 2 % bar)",
-        quiet,
-    )
-    return info
 
 
 def reproduce(
@@ -388,7 +296,7 @@ def reproduce(
             )
         # 4b. The controller-rate reference of one quadrant and this run's error against it.
         if config.pi_reference is not None:
-            results["pi_reference"] = _pi_reference_stage(
+            results["pi_reference"] = pi_reference_stage(
                 out, config, plant, params, gstate, results["pi"], resume, quiet, timings
             )
     # 5. The discretisation check (FEM runs): resumable case by case from convergence.json.
