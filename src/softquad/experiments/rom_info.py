@@ -46,7 +46,9 @@ DEFAULT_ROM_ACCURACY: tuple[tuple[str, float, float, float, float], ...] = (
 #: default) against the full coarse tet10 FEM at the ROM run's pressure scale (45.0 kPa per
 #: value): `python benchmarks/rom_vs_fem.py` (its docstring has the FEM runs' commands). The PI
 #: reference is the FEM at every control step, cut short: the case names the range compared.
-DEFAULT_ROM_ACCURACY_ORDER2: tuple[tuple[str, float, float, float, float], ...] = ()
+DEFAULT_ROM_ACCURACY_ORDER2: tuple[tuple[str, float, float, float, float], ...] = (
+    ("paper eq. 2-3 (A = P0 = 29.3 kPa, 0.05 Hz, 20 s, dt 0.1 s)", 53.39e-3, 2.65, 0.86, 1.34),
+)
 
 #: The tables by (level, order) of the default models.
 _DOCUMENTED: dict[tuple[str, int], tuple[tuple[str, float, float, float, float], ...]] = {
