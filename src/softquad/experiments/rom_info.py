@@ -48,6 +48,13 @@ DEFAULT_ROM_ACCURACY: tuple[tuple[str, float, float, float, float], ...] = (
 #: reference is the FEM at every control step, cut short: the case names the range compared.
 DEFAULT_ROM_ACCURACY_ORDER2: tuple[tuple[str, float, float, float, float], ...] = (
     ("paper eq. 2-3 (A = P0 = 29.3 kPa, 0.05 Hz, 20 s, dt 0.1 s)", 53.39e-3, 2.65, 0.86, 1.34),
+    (
+        "PI quadrant Q1, its first 101.6 s (the FEM at every 22.2 ms control step, 4572 steps)",
+        3.22e-3,
+        5.08,
+        3.57,
+        float("nan"),
+    ),
 )
 
 #: The tables by (level, order) of the default models.
