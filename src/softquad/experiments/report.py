@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -160,7 +159,7 @@ def _plant_section(plant: dict) -> list[str]:
         out += [
             f"| {r['case']} | {r['excursion_m'] * 1e3:.1f} mm | {r['tip_error_max_pct']:.2f} % | "
             f"{r['tip_error_rms_pct']:.2f} % | "
-            + ("-" if math.isnan(r["volume_error_max_pct"]) else f"{r['volume_error_max_pct']:.2f} %")
+            + ("-" if r["volume_error_max_pct"] is None else f"{r['volume_error_max_pct']:.2f} %")
             + " |"
             for r in doc
         ]

@@ -13,6 +13,7 @@ quasi-static, so these equilibria are the states the experiments pass through.
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -130,7 +131,7 @@ def describe_plant(plant, config: ExperimentConfig) -> dict:
                 "excursion_m": e,
                 "tip_error_max_pct": m,
                 "tip_error_rms_pct": r,
-                "volume_error_max_pct": v,
+                "volume_error_max_pct": None if math.isnan(v) else v,  # None: not measured (valid JSON)
             }
             for c, e, m, r, v in table
         ]

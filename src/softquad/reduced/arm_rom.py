@@ -72,8 +72,9 @@ DEFAULT_TRAINING_ORDER2 = dataclasses.replace(DEFAULT_TRAINING, p_max_pa=60e3)
 #: equilibria (gravity, P0 in all cavities, the periodic extreme at 59.9 kPa), tip errors:
 #: 14.2 / 4.7 / 8.2 % with the order-1 defaults (25 modes, walls 5e-3); 1.5 / 2.9 / 3.1 % with
 #: POD 1e-8 alone; 1.5 / 1.0 / 1.0 % with the walls at 1e-3 too. The element fit at 2e-3 did
-#: not help (the error was in the pressure load) and POD 1e-9 (68 modes) was worse at the
-#: extreme (4.5 %): docs/reduced.md, "The quadratic arm's model".
+#: not help (the error was in the pressure load) and POD 1e-9 / 1e-10 (68 / 87 modes) were worse
+#: at the extreme (4.5 / 2.6 %): benchmarks/rom_build_screen.py, docs/reduced.md, "The quadratic
+#: arm's model".
 DEFAULT_BUILD_ORDER2 = dataclasses.replace(DEFAULT_BUILD, pod_tolerance=1e-8, wall_tolerance=1e-3)
 
 
