@@ -107,3 +107,45 @@ def test_pardiso_gives_the_same_bits_in_separate_processes():
     lin.factor(H)
     digests.add(hashlib.sha256(lin.solve(g).tobytes()).hexdigest())
     assert len(digests) == 1
+
+
+def laplacian_3d(m: int):
+    """The 7-point Laplacian of an m^3 grid plus the identity (SPD), as CSR arrays."""
+    import scipy.sparse as sp
+
+    d = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))
+    eye = sp.identity(m)
+    A = (
+        sp.kron(sp.kron(d, eye), eye) + sp.kron(sp.kron(eye, d), eye) + sp.kron(sp.kron(eye, eye), d)
+        + sp.identity(m**3)
+    ).tocsr()  # fmt: skip
+    A.sort_indices()
+    return A
+
+
+@needs_pardiso
+def test_pardiso_two_level_mode_of_large_systems_solves_and_repeats_its_bits():
+    from softquad._threads import LARGE_SYSTEM
+    from softquad.solvers.linear import PardisoSPD
+
+    m = 22
+    A = laplacian_3d(m)
+    assert A.shape[0] >= LARGE_SYSTEM  # the size from which the two-level mode is used
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    upper = np.flatnonzero(A.indices >= rows)
+    b = np.random.default_rng(4).standard_normal(A.shape[0])
+    bits = []
+    for _ in range(2):
+        lin = PardisoSPD(A.indptr, A.indices, upper, A.shape[0])
+        assert lin._iparm[23] == 1  # iparm(24) = 1: two-level factorisation
+        lin.factor(A.data)
+        x = lin.solve(b)
+        assert np.linalg.norm(A @ x - b) <= 1e-12 * np.linalg.norm(b)
+        B = np.column_stack([b, -3 * b])  # several right-hand sides at once
+        X = lin.solve(B)
+        assert np.linalg.norm(A @ X - B, axis=0) == pytest.approx(
+            0.0, abs=1e-12 * np.linalg.norm(B, axis=0).max()
+        )
+        bits.append(x.tobytes())
+        lin.release()
+    assert bits[0] == bits[1]

@@ -67,6 +67,36 @@ def test_pardiso_solver_fixes_mkl_threads_and_cnr_branch():
     )
     assert got["x"] == pytest.approx([1.0, 0.5], rel=1e-15)  # via a Cholesky factor: round-off
     assert got["mkl"] and all(n == 1 for n in got["mkl"]), got["mkl"]
-    # the default is a fixed branch (AVX2, or COMPATIBLE on a CPU without AVX2), not AUTO
-    assert got["requested"] in ("AVX2", "COMPATIBLE") and got["status"] == 0
+    # the default is the fixed AVX2 branch, or AUTO (fixed per process) where MKL refuses AVX2
+    assert got["requested"] in ("AVX2", "AUTO") and got["status"] == 0
     assert got["active"] == got["branches"][got["requested"]]
+
+
+_LARGE_SOLVER = (
+    "import json, numpy as np, threadpoolctl\n"
+    "from softquad._threads import LARGE_SYSTEM, mkl_threads\n"
+    "from softquad.solvers.linear import PardisoSPD\n"
+    "n = LARGE_SYSTEM\n"
+    "s = PardisoSPD(np.arange(n + 1), np.arange(n), np.arange(n), n)\n"
+    "s.factor(np.full(n, 4.0))\n"
+    "x = s.solve(np.ones(n))\n"
+    "mkl = [i['num_threads'] for i in threadpoolctl.threadpool_info() if i['internal_api'] == 'mkl']\n"
+    "print(json.dumps({'x': float(x.max()), 'mkl': mkl, 'want': mkl_threads()}))\n"
+)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pypardiso") is None, reason="pypardiso (MKL) not installed")
+def test_large_systems_get_a_fixed_mkl_pool_of_the_cores():
+    got = _run(_LARGE_SOLVER)
+    cores = len(os.sched_getaffinity(0))
+    assert got["x"] == pytest.approx(0.25, rel=1e-15)
+    assert got["want"] == min(cores, 2)
+    assert got["mkl"] and all(n == got["want"] for n in got["mkl"]), got
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pypardiso") is None, reason="pypardiso (MKL) not installed")
+def test_a_worker_that_sets_one_mkl_thread_keeps_one_on_large_systems():
+    # what softquad.sweep.execute.limit_threads does in sweep and ROM-training workers
+    got = _run("import os\nos.environ['MKL_NUM_THREADS'] = '1'\n" + _LARGE_SOLVER)
+    assert got["want"] == 1
+    assert got["mkl"] and all(n == 1 for n in got["mkl"]), got

@@ -354,8 +354,12 @@ def collect_snapshots(arm: ArmSpec, cfg: TrainingConfig, progress=None, kinds=No
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
+        from softquad.sweep.execute import limit_threads
+
         # spawn: MKL / OpenMP state in a forked child is not safe once the parent has used it.
-        with ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+        # One thread per pool in each worker: the parallelism is across runs (softquad._threads).
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(cfg.workers, mp_context=ctx, initializer=limit_threads) as pool:
             futures = [pool.submit(run_one, arm, cfg, spec) for spec in runs]
             for fut in as_completed(futures):
                 results.append(fut.result())

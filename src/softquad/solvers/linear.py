@@ -12,9 +12,13 @@ about 0.55 s). Backends:
 Reproducibility: before MKL's first computation, PARDISO runs in MKL's conditional numerical
 reproducibility mode (mkl_cbwr_set) with dynamic threading off, so the same system gives the
 same bits from run to run (issue 9 item 8: without it, 6 distinct results in 9 runs). The
-default branch is AVX2, a fixed code path that also gives the same bits on every AVX2 machine
-(AUTO would only fix the path per machine); where the CPU lacks AVX2, COMPATIBLE (SSE2, slower)
-is used instead. SOFTQUAD_MKL_CBWR=OFF | AUTO | COMPATIBLE | AVX2 | AVX512 picks another
+default branch is AVX2, a fixed code path that also gives the same bits on every Intel AVX2
+machine. Where MKL refuses it (a CPU without AVX2, or a non-Intel one: MKL's CNR branches other
+than AUTO and COMPATIBLE are Intel-only), AUTO is used: MKL's best branch for this CPU, fixed for
+the process, which keeps the guarantee (the same bits on the same machine, docs/reliability.md).
+COMPATIBLE (SSE2) would also fix the bits across machines, but costs 2.2x per factorisation: on
+the AMD EPYC test machine (2026-12-16) a paper-arm factorisation took 560 ms against 260 ms with
+AUTO (benchmarks/bench_factor.py). SOFTQUAD_MKL_CBWR=OFF | AUTO | COMPATIBLE | AVX2 | AVX512 picks another
 branch; it is read when the first PARDISO solver is created. No environment variable is set.
 """
 
@@ -28,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from softquad._threads import LARGE_SYSTEM
 from softquad.errors import SoftquadError
 
 
@@ -85,8 +90,8 @@ def configure_mkl_reproducibility(branch: str | None = None) -> dict:
     status = 0
     if CBWR_BRANCHES[name]:
         status = int(lib.MKL_CBWR_Set(ctypes.c_int(CBWR_BRANCHES[name])))  # 0: success
-        if status != 0 and name == DEFAULT_CBWR:  # no AVX2 on this CPU: the portable branch
-            name = "COMPATIBLE"
+        if status != 0 and name == DEFAULT_CBWR:  # not served on this CPU: its own fixed branch
+            name = "AUTO"
             status = int(lib.MKL_CBWR_Set(ctypes.c_int(CBWR_BRANCHES[name])))
     active = int(lib.MKL_CBWR_Get(ctypes.c_int(_MKL_CBWR_ALL)))
     _mkl_state["cbwr"] = {
@@ -125,7 +130,14 @@ class PardisoSPD:
     4 = 0 no CG; 8 = 0 no iterative refinement beyond what pivot perturbation needs (none in
     SPD mode: a non-positive pivot is error -4); 11 = 0 and 13 = 0 no scaling or matching
     (only used for unsymmetric / indefinite types); 18 = -1 and 19 = -1 report nnz(L) and
-    the factorisation's Mflop; 35 = 1 zero-based indices.
+    the factorisation's Mflop; 35 = 1 zero-based indices. For systems of LARGE_SYSTEM unknowns
+    or more (softquad._threads, where MKL also gets its threads), 24 = 1: the two-level
+    factorisation, whose solve phase runs in parallel too. On the AMD EPYC machine (2026-12-16,
+    benchmarks/bench_factor.py, 2 threads) it took the paper arm's factorisation from 136 to
+    112-122 ms and its solve from 12.5 to 4.2 ms (coarse tet10: 242 -> 228 ms, 13.0 -> 5.9 ms),
+    and it is deterministic run to run under CNR. (24 = 10, the "improved" two-level variant,
+    crashed MKL 2026.2 on the coarse tet10 matrix; 24 = 1 on the small coarse tet4 system was
+    no faster.) PARDISO does not report the Mflop in the two-level mode (factor_mflop = -1).
     """
 
     name = "pardiso"
@@ -151,6 +163,8 @@ class PardisoSPD:
         self._iparm = np.zeros(64, dtype=np.int32)
         for k, v in {1: 1, 2: 2, 4: 0, 8: 0, 10: 8, 11: 0, 13: 0, 18: -1, 19: -1, 35: 1}.items():
             self._iparm[k - 1] = v
+        if n >= LARGE_SYSTEM:
+            self._iparm[24 - 1] = 1  # two-level factorisation (class docstring)
         self._perm = np.zeros(max(n, 1), dtype=np.int32)
         self._analysed = False
         self._factored = False
