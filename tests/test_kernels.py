@@ -145,6 +145,46 @@ def test_svd3_matches_the_rotation_variant_svd():
 
 
 @needs_numba
+def test_polar_rotation_is_the_rotation_of_the_svd():
+    """The corotational energy and stress (orders 0 and 1) take R from the polar iteration
+    (law_kernels.polar); it must be the rotation-variant SVD's U V^T, and give up on
+    inverted F (where the kernel falls back to the SVD)."""
+    from softquad.fem.law_kernels import det_cof, polar
+
+    rng = np.random.default_rng(5)
+    Q = np.linalg.qr(rng.standard_normal((400, 3, 3)))[0]
+    Q *= np.sign(np.linalg.det(Q))[:, None, None]  # proper rotations
+    stretch = np.exp(rng.uniform(-1.2, 1.2, (400, 3)))  # singular values 0.3 to 3.3
+    F = np.einsum("pij,pj,pkj->pik", Q, stretch, Q[::-1])
+    F[:3] = Q[:3] @ (np.eye(3) + 1e-6 * rng.standard_normal((3, 3, 3)))  # small strain
+    F[3] = Q[3] @ np.diag([1.0, 1.0, 1e-6])  # nearly singular, not inverted
+    U, _, V = svd3_batch(F)
+    R_svd = np.einsum("pik,pjk->pij", U, V)
+    R, T, cof = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for p in range(len(F)):
+        J = det_cof(F[p], cof)
+        assert polar(F[p], J, cof, R, T), p
+        assert np.abs(R - R_svd[p]).max() <= 1e-13 * max(1.0, np.linalg.cond(F[p]) * 1e-3), p
+    inverted = np.diag([1.0, 1.0, -0.5])
+    assert not polar(inverted, det_cof(inverted, cof), cof, R, T)
+
+
+@needs_numba
+@pytest.mark.parametrize("order", [0, 1])
+def test_corotational_orders_0_and_1_with_inverted_elements_match_the_reference(order):
+    mesh = _mesh(False)
+    kin = element_kinematics(mesh.points, mesh.tets)
+    x = _deformed(mesh, 0.3)  # inverts some elements: the SVD fallback
+    assert np.linalg.det(deformation_gradients(x, kin)).min() < 0
+    law = Corotational.from_youngs(75e6, 0.45)
+    E, g, _ = element_values(law, x, kin, order)
+    E_ref, g_ref, _ = element_values_numpy(law, x, kin, 1, False)
+    _close(E, E_ref, 1e-12)
+    if order:
+        _close(g, g_ref, 1e-12)
+
+
+@needs_numba
 def test_sym_eig3_against_lapack():
     rng = np.random.default_rng(1)
     A = rng.standard_normal((300, 3, 3))

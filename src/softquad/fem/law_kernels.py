@@ -27,6 +27,10 @@ SNH, NH, COROT, LINEAR = 0, 1, 2, 3
 #: Floor of s_i + s_j in the corotational twist eigenvalue (materials.corotational).
 TWIST_FLOOR = 1e-12
 _R2 = 1.0 / math.sqrt(2.0)
+#: Polar iterations before the corotational energy / stress fall back to the SVD.
+MAX_POLAR_ITERATIONS = 20
+#: A polar step below this (Frobenius) leaves an error of about its square: round-off.
+POLAR_STEP_TOL = 1e-9
 
 
 def _det_cof(F, Cof):
@@ -41,6 +45,69 @@ def _det_cof(F, Cof):
     Cof[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
     Cof[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
     return F[0, 0] * Cof[0, 0] + F[0, 1] * Cof[0, 1] + F[0, 2] * Cof[0, 2]
+
+
+def _polar(F, J, Cof, R, T):
+    """R = the rotation of the polar decomposition F = R S (det F = J > 0; Cof = cof F), by
+    Higham's scaled Newton iteration X <- (z X + X^-T / z) / 2, z = det(X)^(-1/3) (Higham,
+    Functions of Matrices, 2008, sec. 8.6), quadratically convergent. It is the same R as
+    U V^T of the rotation-variant SVD, at a fraction of the cost (the corotational energy and
+    stress need only R). T: a 3x3 scratch. Returns False (R unusable) when it does not
+    converge in MAX_POLAR_ITERATIONS; the caller then uses the SVD."""
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = F[i, j]
+            T[i, j] = Cof[i, j]
+    det = J
+    for _ in range(MAX_POLAR_ITERATIONS):
+        if not det > 0.0:
+            return False
+        # The scaling speeds up the first steps of a far-from-orthogonal X; near det X = 1 it
+        # is about 1 and costs a pow, so the plain Newton step is taken there.
+        z = 1.0 if abs(det - 1.0) < 0.05 else det ** (-1.0 / 3.0)
+        zi = 1.0 / (z * det)  # X^-T / z = cof(X) / (z det X)
+        step = 0.0
+        for i in range(3):
+            for j in range(3):
+                new = 0.5 * (z * R[i, j] + zi * T[i, j])
+                step += (new - R[i, j]) ** 2
+                R[i, j] = new
+        if step <= POLAR_STEP_TOL * POLAR_STEP_TOL:
+            return True
+        det = _det_cof(R, T)
+    return False
+
+
+def _corotational_from_rotation(mu, lam, F, R, P, order):
+    """Corotational psi and P from the polar rotation R (materials.corotational):
+    psi = mu |F - R|^2 + lam/2 tr(R^T F - I)^2, P = 2 mu (F - R) + lam tr(R^T F - I) R, with
+    D = F - R formed first so that small strains keep their relative accuracy
+    (tr(R^T F) - 3 = R : D since R : R = 3). The same values as the SVD form, in which
+    |F - R|^2 = sum (s_i - 1)^2 and tr(R^T F) = sum s_i."""
+    literally(order)
+    dd = 0.0
+    rd = 0.0
+    for i in range(3):
+        for j in range(3):
+            d = F[i, j] - R[i, j]
+            dd += d * d
+            rd += R[i, j] * d
+    if order >= 1:
+        for i in range(3):
+            for j in range(3):
+                P[i, j] = 2.0 * mu * (F[i, j] - R[i, j]) + lam * rd * R[i, j]
+    return mu * dd + 0.5 * lam * rd * rd
+
+
+def _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order):
+    """Corotational psi (and P when order >= 1), which need only the rotation: the polar
+    iteration (U holds R), or the SVD where F is inverted or the iteration does not converge.
+    (Its own function: with the SVD inlined into _point this variant measured 3x slower.)"""
+    literally(order)
+    if _polar(F, J, Cof, U, V):
+        return _corotational_from_rotation(mu, lam, F, U, P, order)
+    svd3(F, U, s, V)
+    return _energy_stress(COROT, mu, lam, F, J, Cof, U, s, V, P, order)
 
 
 def _energy_stress(code, mu, lam, F, J, Cof, U, s, V, P, order):
@@ -289,6 +356,8 @@ def _point(code, mu, lam, F, G, w, nn, order, project, P, K, sc):
     literally(project)
     Cof, U, s, V, ev, Hs, Z, coef, h, gv, d = sc
     J = _det_cof(F, Cof)
+    if code == COROT and order <= 1:
+        return w * _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order)
     if code == COROT or (order >= 2 and project == 1 and code != LINEAR):
         svd3(F, U, s, V)
     psi = _energy_stress(code, mu, lam, F, J, Cof, U, s, V, P, order)
@@ -330,6 +399,9 @@ if HAVE_NUMBA:  # pragma: no branch
     # Rebind the module names: the jitted functions resolve each other through these globals.
     _det_cof = _jit(_det_cof)
     _energy_stress = _jit(_energy_stress)
+    _polar = _jit(_polar)
+    _corotational_from_rotation = _jit(_corotational_from_rotation)
+    _corotational_energy_stress = _jit(_corotational_energy_stress)
     _eigenvalues = _jit(_eigenvalues)
     _add_closed_form = _jit(_add_closed_form)
     # The rank-one mode updates stay separate functions (compiled once, not per variant).
@@ -342,3 +414,4 @@ if HAVE_NUMBA:  # pragma: no branch
 #: Public entry points (compiled where numba is available).
 point = _point
 det_cof = _det_cof
+polar = _polar
