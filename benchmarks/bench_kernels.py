@@ -75,7 +75,7 @@ def pattern_counts(system) -> dict:
     T = system.dofmap.T
     n_full = T.shape[0]
     rows, cols = [], []
-    for b in system.blocks:
+    for b in system.elastic_terms:
         d = element_dofs(b.kinematics.nodes)
         rows.append(np.repeat(d, d.shape[1], axis=1).ravel())
         cols.append(np.tile(d, (1, d.shape[1])).ravel())
@@ -100,7 +100,7 @@ def run_case(case: str, repeats: int) -> dict:
 
     from softquad.arm.scene import build_arm_scene
     from softquad.fem.elastic import element_values
-    from softquad.model.system import System
+    from softquad.system.system import System
     from softquad.solvers.linear import PardisoSPD
 
     level, order, conforming = CASES[case]
@@ -114,7 +114,7 @@ def run_case(case: str, repeats: int) -> dict:
     out.update(pattern_counts(system))
     ph = out["phases"]
     g, H = np.zeros(A.n), np.zeros(A.nnz)
-    for b in system.blocks:
+    for b in system.elastic_terms:
         tag = f"{b.name.split(':')[0]} ({type(b.law).__name__}, {b.kinematics.n_elements} el)"
         for project in (False, True):
             p = "proj" if project else "exact"
@@ -140,7 +140,7 @@ def run_case(case: str, repeats: int) -> dict:
     def refill(project):
         H[:] = 0.0
         g[:] = 0.0
-        for b in system.blocks:
+        for b in system.elastic_terms:
             A.assemble_block(b.name, b.law, x, b.kinematics, 2, project, g, H)
         for k in walls:
             A.add_element_matrices(k, Kw[k], H)

@@ -16,8 +16,8 @@ free end face (x = L); the last column compares whole displacement fields at the
 
 Each peer runs in its own process and its own virtual environment (the helper scripts in
 benchmarks/peers/ print one JSON line); a missing peer is skipped with the reason. Threads: all
-processes get OMP/OpenBLAS/MKL/numba = 1 thread (softquad pins itself to one thread anyway; on
-the project's 2-core machine it is the fair setting).
+processes get OMP/OpenBLAS/MKL/numba = 1 thread (softquad would give MKL two threads from 10,000
+unknowns on; one thread for every peer is the fair setting on the project's 2-core machine).
 
 Rows (docs/peers.md explains every difference):
 - softquad, NeoHookean (Bonet & Wood: mu/2 (I_C - 3) - mu ln J + lam/2 (ln J)^2), backward

@@ -83,8 +83,8 @@ def _corotational_from_rotation(mu, lam, F, R, P, order):
     psi = mu |F - R|^2 + lam/2 tr(R^T F - I)^2, P = 2 mu (F - R) + lam tr(R^T F - I) R, with
     D = F - R formed first so that small strains keep their relative accuracy
     (tr(R^T F) - 3 = R : D since R : R = 3). The same values as the SVD form, in which
-    |F - R|^2 = sum (s_i - 1)^2 and tr(R^T F) = sum s_i."""
-    literally(order)
+    |F - R|^2 = sum (s_i - 1)^2 and tr(R^T F) = sum s_i. (No numba.literally here: in a callee
+    of _point it measured about 0.5 us per call.)"""
     dd = 0.0
     rd = 0.0
     for i in range(3):
@@ -102,8 +102,7 @@ def _corotational_from_rotation(mu, lam, F, R, P, order):
 def _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order):
     """Corotational psi (and P when order >= 1), which need only the rotation: the polar
     iteration (U holds R), or the SVD where F is inverted or the iteration does not converge.
-    (Its own function: with the SVD inlined into _point this variant measured 3x slower.)"""
-    literally(order)
+    (No numba.literally here either, see _corotational_from_rotation.)"""
     if _polar(F, J, Cof, U, V):
         return _corotational_from_rotation(mu, lam, F, U, P, order)
     svd3(F, U, s, V)
@@ -399,9 +398,12 @@ if HAVE_NUMBA:  # pragma: no branch
     # Rebind the module names: the jitted functions resolve each other through these globals.
     _det_cof = _jit(_det_cof)
     _energy_stress = _jit(_energy_stress)
-    _polar = _jit(_polar)
-    _corotational_from_rotation = _jit(_corotational_from_rotation)
-    _corotational_energy_stress = _jit(_corotational_energy_stress)
+    # The polar path is small: inlined at the numba IR level it measured 4.8 -> 4.2 ms for the
+    # paper spine's gradient (7787 tets), with no longer compilation.
+    _inline = numba.njit(cache=True, error_model="numpy", inline="always")
+    _polar = _inline(_polar)
+    _corotational_from_rotation = _inline(_corotational_from_rotation)
+    _corotational_energy_stress = _inline(_corotational_energy_stress)
     _eigenvalues = _jit(_eigenvalues)
     _add_closed_form = _jit(_add_closed_form)
     # The rank-one mode updates stay separate functions (compiled once, not per variant).
