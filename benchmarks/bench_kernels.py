@@ -100,8 +100,8 @@ def run_case(case: str, repeats: int) -> dict:
 
     from softquad.arm.scene import build_arm_scene
     from softquad.fem.elastic import element_values
-    from softquad.system.system import System
     from softquad.solvers.linear import PardisoSPD
+    from softquad.system.system import System
 
     level, order, conforming = CASES[case]
     scene = build_arm_scene(level=level, order=order, conforming=conforming)
