@@ -149,3 +149,12 @@ def test_pardiso_two_level_mode_of_large_systems_solves_and_repeats_its_bits():
         bits.append(x.tobytes())
         lin.release()
     assert bits[0] == bits[1]
+    # The Newton fallbacks rely on the SPD check: one eigenvalue just below zero must still
+    # be refused in this mode (A's smallest eigenvalue is 1 + 6 (1 - cos(pi / (m + 1)))).
+    lam_min = 1.0 + 6.0 * (1.0 - np.cos(np.pi / (m + 1)))
+    shifted = A.data - np.where(A.indices == rows, lam_min + 1e-3, 0.0)
+    lin = PardisoSPD(A.indptr, A.indices, upper, A.shape[0])
+    with pytest.raises(NotPositiveDefinite):
+        lin.factor(shifted)
+    lin.factor(A.data)  # and recovers
+    assert np.linalg.norm(A @ lin.solve(b) - b) <= 1e-12 * np.linalg.norm(b)
