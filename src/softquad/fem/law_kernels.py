@@ -355,19 +355,25 @@ def _point(code, mu, lam, F, G, w, nn, order, project, P, K, sc):
     literally(project)
     Cof, U, s, V, ev, Hs, Z, coef, h, gv, d = sc
     J = _det_cof(F, Cof)
+    # Corotational psi and P come from the polar rotation at every order, so that a gradient
+    # is the same bit for bit whether or not the Hessian is assembled with it; the SVD (U, s,
+    # V) serves the Hessian's eigenmodes only. (Orders 0-1 return first: with the SVD's code
+    # in the same branch they measured 20 % slower.)
     if code == COROT and order <= 1:
         return w * _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order)
-    if code == COROT or (order >= 2 and project == 1 and code != LINEAR):
+    if code == COROT:
+        psi = _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order)
+        svd3(F, U, s, V)
+        _add_corotational(mu, lam, U, s, V, G, w, nn, K, h, project == 1, ev, coef, Z, gv, d)
+        return w * psi
+    if order >= 2 and project == 1 and code != LINEAR:
         svd3(F, U, s, V)
     psi = _energy_stress(code, mu, lam, F, J, Cof, U, s, V, P, order)
     if order >= 2:
-        if code == COROT:
-            _add_corotational(mu, lam, U, s, V, G, w, nn, K, h, project == 1, ev, coef, Z, gv, d)
-        else:
-            _add_closed_form(code, mu, lam, F, J, Cof, G, w, nn, K, h)
-            if project == 1 and code != LINEAR:
-                _eigenvalues(code, mu, lam, s, ev, Hs)
-                _remove_negative_modes(K, G, w, nn, U, V, Z, ev, Hs, coef, gv, d)
+        _add_closed_form(code, mu, lam, F, J, Cof, G, w, nn, K, h)
+        if project == 1 and code != LINEAR:
+            _eigenvalues(code, mu, lam, s, ev, Hs)
+            _remove_negative_modes(K, G, w, nn, U, V, Z, ev, Hs, coef, gv, d)
     return w * psi
 
 
