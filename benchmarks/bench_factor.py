@@ -6,7 +6,7 @@ and thread count.
     python benchmarks/bench_factor.py --level coarse --order 2 --threads 2
 
 Each run is its own process (MKL's CNR branch and thread count are fixed once per process).
-The matrix is the arm's elastic tangent at rest plus M / h^2 (h = 10 ms), in the reduced pattern
+The matrix is the arm's elastic tangent at rest plus diag(M) / h^2 (h = 10 ms), in the reduced pattern
 a Newton step factors. Prints the factor's non-zeros and Mflop (PARDISO's own counts), the
 first call (analysis + factorisation) and the minimum of 5 refactorisations and of 5 solves,
 and a hash of one solution, so that branches and thread counts can be compared bit for bit.
