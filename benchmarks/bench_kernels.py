@@ -124,6 +124,7 @@ def run_case(case: str, repeats: int) -> dict:
             ph[f"fused {p} {tag}"] = timed(
                 lambda b=b, p=project: A.assemble_block(b.name, b.law, x, b.kinematics, 2, p, g, H), repeats
             )
+        ph[f"kernel order1 {tag}"] = timed(lambda b=b: element_values(b.law, x, b.kinematics, 1), repeats)
         ph[f"fused order1 {tag}"] = timed(
             lambda b=b: A.assemble_block(b.name, b.law, x, b.kinematics, 1, False, g), repeats
         )

@@ -6,6 +6,7 @@
     python benchmarks/bench_step.py --case coarse --order 2 --policy default
     python benchmarks/bench_step.py --case paper --policy hold --predictor acceleration  # factor held
     python benchmarks/bench_step.py --case paper --profile        # per-phase times (step_phases.py)
+    python benchmarks/bench_step.py --case paper --history        # Newton residuals / tolerance
     python benchmarks/bench_step.py --case coarse --policy hold --set contraction=0.7
 
 Each case runs in its own process (clean peak memory). The scenario is the periodic
@@ -59,6 +60,7 @@ def run_case(
     profile: bool = False,
     predictor: str = "velocity",
     overrides: dict | None = None,
+    history: bool = False,
 ) -> dict:
     import dataclasses
 
@@ -69,6 +71,18 @@ def run_case(
     from softquad.model.state import Control
 
     t0 = time.perf_counter()
+    histories: list = []
+    if history:  # every Newton solve's |g| per iteration, over its tolerance
+        import softquad.integrators.base as integrators_base
+
+        minimize = integrators_base.minimize
+
+        def recording(*args, **kwargs):
+            result = minimize(*args, **kwargs)
+            histories.append([float(h / result.tolerance) for h in result.history])
+            return result
+
+        integrators_base.minimize = recording  # type: ignore[assignment]
     plant = build_arm_plant(ExperimentConfig(level=level, linear_solver=solver, order=order))
     setup = time.perf_counter() - t0
     integrator: Any = plant.integrator
@@ -149,6 +163,7 @@ def run_case(
         "max_displacement_m": float(np.abs(plant.state.positions - plant.system.rest_positions).max()),
         "final_positions_sha256": hashlib.sha256(plant.state.positions.tobytes()).hexdigest()[:16],
         **extra,
+        **({"residual_over_tolerance_per_timed_step": histories[-steps:]} if history else {}),
     }
 
 
@@ -188,6 +203,11 @@ def main() -> None:
         action="store_true",
         help="with --case: per-phase times (step_phases.py) in the JSON and cProfile's top 25 on stderr",
     )
+    ap.add_argument(
+        "--history",
+        action="store_true",
+        help="with --case: each timed step's Newton residuals |g| / tolerance in the JSON",
+    )
     args = ap.parse_args()
     if args.case:
         r = run_case(
@@ -200,6 +220,7 @@ def main() -> None:
             args.profile,
             args.predictor,
             parse_overrides(args.set),
+            args.history,
         )
         print(json.dumps(r))
         return

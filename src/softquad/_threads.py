@@ -15,7 +15,8 @@ not pay. MKL (PARDISO) runs by system size:
       MAX_MKL_THREADS). The factorisation is then most of a step and runs while nothing else
       does: on the 2-core AMD EPYC machine (2026-12-16) two threads took a paper-arm
       factorisation (24k unknowns, 3.8 GFlop) from 260 to 145 ms and a coarse tet10 one (22k,
-      7.2 GFlop) from 489 to 264 ms, with the same solution bits (benchmarks/bench_factor.py).
+      7.2 GFlop) from 489 to 264 ms, with the same solution bits (benchmarks/bench_factor.py
+      --threads 1 --iparm 24=0 against --iparm 24=0).
 A fixed MKL thread count is also a condition of MKL's bit-for-bit reproducibility
 (softquad.solvers.linear): the count is set explicitly, never left to MKL's dynamic choice.
 Processes that run side by side (sweep workers, the ROM training pool) set MKL_NUM_THREADS=1

@@ -84,7 +84,7 @@ def _corotational_from_rotation(mu, lam, F, R, P, order):
     D = F - R formed first so that small strains keep their relative accuracy
     (tr(R^T F) - 3 = R : D since R : R = 3). The same values as the SVD form, in which
     |F - R|^2 = sum (s_i - 1)^2 and tr(R^T F) = sum s_i. (No numba.literally here: in a callee
-    of _point it measured about 0.5 us per call.)"""
+    of _point it measured about 0.5 us per call, ad hoc.)"""
     dd = 0.0
     rd = 0.0
     for i in range(3):
@@ -358,7 +358,7 @@ def _point(code, mu, lam, F, G, w, nn, order, project, P, K, sc):
     # Corotational psi and P come from the polar rotation at every order, so that a gradient
     # is the same bit for bit whether or not the Hessian is assembled with it; the SVD (U, s,
     # V) serves the Hessian's eigenmodes only. (Orders 0-1 return first: with the SVD's code
-    # in the same branch they measured 20 % slower.)
+    # in the same branch they measured 20 % slower, ad hoc.)
     if code == COROT and order <= 1:
         return w * _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order)
     if code == COROT:
@@ -405,7 +405,7 @@ if HAVE_NUMBA:  # pragma: no branch
     _det_cof = _jit(_det_cof)
     _energy_stress = _jit(_energy_stress)
     # The polar path is small: inlined at the numba IR level it measured 4.8 -> 4.2 ms for the
-    # paper spine's gradient (7787 tets), with no longer compilation.
+    # paper spine's gradient (7787 tets, ad hoc), with no longer compilation.
     _inline = numba.njit(cache=True, error_model="numpy", inline="always")
     _polar = _inline(_polar)
     _corotational_from_rotation = _inline(_corotational_from_rotation)

@@ -18,7 +18,8 @@ than AUTO and COMPATIBLE are Intel-only), AUTO is used: MKL's best branch for th
 the process, which keeps the guarantee (the same bits on the same machine, docs/reliability.md).
 COMPATIBLE (SSE2) would also fix the bits across machines, but costs 2.2x per factorisation: on
 the AMD EPYC test machine (2026-12-16) a paper-arm factorisation took 560 ms against 260 ms with
-AUTO (benchmarks/bench_factor.py). SOFTQUAD_MKL_CBWR=OFF | AUTO | COMPATIBLE | AVX2 | AVX512 picks another
+AUTO (benchmarks/bench_factor.py --threads 1 --iparm 24=0, with and without --cbwr
+COMPATIBLE). SOFTQUAD_MKL_CBWR=OFF | AUTO | COMPATIBLE | AVX2 | AVX512 picks another
 branch; it is read when the first PARDISO solver is created. No environment variable is set.
 """
 
