@@ -124,13 +124,11 @@ def laplacian_3d(m: int):
 
 
 @needs_pardiso
-def test_pardiso_two_level_mode_of_large_systems_solves_and_repeats_its_bits():
-    from softquad._threads import LARGE_SYSTEM
+@pytest.mark.parametrize("m", [6, 22])  # 216 unknowns (one MKL thread), 10648 (mkl_threads())
+def test_pardiso_two_level_mode_solves_and_repeats_its_bits(m):
     from softquad.solvers.linear import PardisoSPD
 
-    m = 22
     A = laplacian_3d(m)
-    assert A.shape[0] >= LARGE_SYSTEM  # the size from which the two-level mode is used
     rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
     upper = np.flatnonzero(A.indices >= rows)
     b = np.random.default_rng(4).standard_normal(A.shape[0])

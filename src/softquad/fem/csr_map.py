@@ -9,7 +9,10 @@ For a block of m elements with nd DOFs each and the constraint map u_full = T u_
   * where each element-matrix entry goes. A "plain" element (every DOF free with weight 1, or
     fixed) has a dense table dense_pos[e, r, c] (-1 for a fixed DOF); a "tie" element (touching
     a slave) has a list of (position, source entry r nd + c, weight w_r w_c) per pair of row
-    entries, which is T_e^T K_e T_e without forming it.
+    entries, which is T_e^T K_e T_e without forming it;
+  * where each element-vector entry goes: a plain element's reduced DOFs vdof[e, r] (-1 for a
+    fixed DOF); for a tie element its condensation entries flattened, entry a adding
+    rw[a] g_e[rsrc[a]] to reduced DOF rdof[a] (the rows above with the lookups done once).
 """
 
 from __future__ import annotations
@@ -45,6 +48,9 @@ class BlockMap:
     ppos: np.ndarray = field(default_factory=_empty_int)  # CSR position of each pair
     psrc: np.ndarray = field(default_factory=_empty_int)  # int32 source entry r nd + c
     pw: np.ndarray = field(default_factory=lambda: np.zeros(0))  # float64 weight w_r w_c
+    vdof: np.ndarray = field(default_factory=_empty_int)  # (m, nd) reduced DOF of a plain element's DOF, -1 fixed
+    rdof: np.ndarray = field(default_factory=_empty_int)  # per condensation entry: its reduced DOF ...
+    rsrc: np.ndarray = field(default_factory=_empty_int)  # ... and its element DOF r (int32)
     _operators: tuple | None = None  # NumPy fallback: (matrix scatter, vector scatter)
 
     @property
@@ -52,7 +58,7 @@ class BlockMap:
         """The arrays the numba kernels take, in their order."""
         return (
             self.rptr, self.ridx, self.rw, self.eoff, self.edof, self.dense_pos, self.tie_slot, self.pptr,
-            self.ppos, self.psrc, self.pw,
+            self.ppos, self.psrc, self.pw, self.vdof, self.rdof, self.rsrc,
         )  # fmt: skip
 
     @property
@@ -143,6 +149,12 @@ def place(bm: BlockMap, ukeys: np.ndarray, n: int) -> None:
     plain = np.all((counts == 0) | ((counts == 1) & (rw[first] == 1.0)), axis=1)
     bm.dense_pos = np.full((m, nd, nd), -1, dtype=pos_type)
     bm.tie_slot = np.full(m, -1, dtype=np.int64)
+    free = plain[:, None] & (counts == 1)  # the DOFs a plain element adds to directly
+    vidx = np.where(free, bm.eoff[:-1, None] + ridx[first], 0)
+    bm.vdof = np.where(free, np.append(bm.edof, -1)[vidx], -1).astype(np.int64)
+    entry_dof = np.repeat(np.arange(m * nd, dtype=np.int64), np.diff(bm.rptr))
+    bm.rdof = bm.edof[bm.eoff[entry_dof // nd] + bm.ridx]
+    bm.rsrc = (entry_dof % nd).astype(np.int32)
     ties = np.flatnonzero(~plain)
     bm.tie_slot[ties] = np.arange(len(ties))
     ppos, psrc, pw, npairs = [], [], [], np.zeros(len(ties), np.int64)

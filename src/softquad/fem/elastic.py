@@ -22,6 +22,7 @@ import functools
 import numpy as np
 
 from softquad.errors import SoftquadError
+from softquad.fem import gradient_kernels as gk
 from softquad.fem import law_kernels as lk
 from softquad.fem import scatter
 from softquad.fem.kernels import HAVE_NUMBA, literally
@@ -101,7 +102,7 @@ def _values(code, order, project, mu, lam, x, nodes, G, W, elements, E, g, K):
 def _assemble(code, order, project, mu, lam, x, nodes, G, W, maps, E, grad, hess):
     """Element by element, in mesh order: the element matrix lives in one buffer. maps: the
     block's arrays (BlockMap.arrays)."""
-    rptr, ridx, rw, eoff, edof, dense_pos, tie_slot, pptr, ppos, psrc, pw = maps
+    rptr, _, rw, _, _, dense_pos, tie_slot, pptr, ppos, psrc, pw, vdof, rdof, rsrc = maps
     literally(code)
     literally(order)
     literally(project)
@@ -115,7 +116,7 @@ def _assemble(code, order, project, mu, lam, x, nodes, G, W, maps, E, grad, hess
     for e in range(nodes.shape[0]):
         E[e] = _element(code, mu, lam, x, nodes, G, W, e, order, project, K, g, F, P, sc)
         if order >= 1:
-            scatter.add_vector(e, g.reshape(nd), nd, rptr, ridx, rw, eoff, edof, grad)
+            scatter.add_vector(e, g.reshape(nd), nd, rptr, rw, tie_slot, vdof, rdof, rsrc, grad)
         if order >= 2:
             scatter.add_matrix(e, K, nd, dense_pos, tie_slot, pptr, ppos, psrc, pw, hess)
 
@@ -132,12 +133,27 @@ def _entries(code: int, order: int, project: int):
     literal-dispatch function from Python re-resolves the literals on every call, measured at
     tens of ms; a closure over ints is compiled once and disk-cached per variant.)"""
     CODE, ORDER, PROJECT = code, order, project
+    if order <= 1:  # energies and gradients: the gradient-only kernels (fem.gradient_kernels)
+        gradients = gk.gradients
+        none = np.zeros(0, np.int64)
 
-    def values(mu, lam, x, nodes, G, W, elements, E, g, K):
-        _values(CODE, ORDER, PROJECT, mu, lam, x, nodes, G, W, elements, E, g, K)
+        def values(mu, lam, x, nodes, G, W, elements, E, g, K):
+            gradients(CODE, ORDER, False, mu, lam, x, nodes, G, W, elements, E, g,
+                      none, np.zeros(0), none, np.zeros((0, 0), np.int64), none, np.zeros(0, np.int32),
+                      np.zeros(0))  # fmt: skip
 
-    def assemble(mu, lam, x, nodes, G, W, maps, E, grad, hess):
-        _assemble(CODE, ORDER, PROJECT, mu, lam, x, nodes, G, W, maps, E, grad, hess)
+        def assemble(mu, lam, x, nodes, G, W, maps, E, grad, hess):
+            rptr, rw, tie_slot, vdof, rdof, rsrc = maps[0], maps[2], maps[6], maps[11], maps[12], maps[13]
+            gradients(CODE, ORDER, True, mu, lam, x, nodes, G, W, none, E, np.zeros((0, 0, 3)),
+                      rptr, rw, tie_slot, vdof, rdof, rsrc, grad)  # fmt: skip
+
+    else:
+
+        def values(mu, lam, x, nodes, G, W, elements, E, g, K):
+            _values(CODE, ORDER, PROJECT, mu, lam, x, nodes, G, W, elements, E, g, K)
+
+        def assemble(mu, lam, x, nodes, G, W, maps, E, grad, hess):
+            _assemble(CODE, ORDER, PROJECT, mu, lam, x, nodes, G, W, maps, E, grad, hess)
 
     jit = numba.njit(cache=True, nogil=True)
     return jit(values), jit(assemble)

@@ -423,3 +423,4 @@ if HAVE_NUMBA:  # pragma: no branch
 point = _point
 det_cof = _det_cof
 polar = _polar
+corotational_energy_stress = _corotational_energy_stress

@@ -5,7 +5,11 @@ an element touching tie slaves adds w K_e[src] at each of its pair positions, wh
 T_e^T K_e T_e without forming it. No scatter mat-vec and no intermediate array. (Forming
 T_e^T K_e T_e in a dense buffer first, or looking positions up through the condensation rows,
 both measured about 2x slower than these two flat loops.) Vectors go through the condensation
-rows: g_red[R_e] += T_e^T g_e.
+rows, g_red[R_e] += T_e^T g_e, except for a plain element, whose entries go straight to its
+reduced DOFs vdof[e] (the same additions in the same order, since its weights are 1: bit for bit
+the same sums, and on the AMD EPYC machine, 2026-12-17, the coarse tet4 actuator's gradient
+refill took 0.62 ms instead of 1.02, benchmarks/bench_kernels.py --case coarse4, "fused order1"
+against "kernel order1" 0.60).
 
 Elements are added one after the other in a fixed order (serial, GIL-free), so every CSR entry
 receives its contributions in the same order: the values are bit-for-bit reproducible.
@@ -31,19 +35,22 @@ def _add_matrix(e, K, nd, dense_pos, tie_slot, pptr, ppos, psrc, pw, out):
         out[ppos[k]] += pw[k] * Kf[psrc[k]]
 
 
-def _add_vector(e, g, nd, rptr, ridx, rw, eoff, edof, out):
+def _add_vector(e, g, nd, rptr, rw, tie_slot, vdof, rdof, rsrc, out):
     """out[edof of e] += T_e^T g (g: (nd,) element vector in full DOFs)."""
-    base = e * nd
-    e0 = eoff[e]
-    for r in range(nd):
-        for a in range(rptr[base + r], rptr[base + r + 1]):
-            out[edof[e0 + ridx[a]]] += rw[a] * g[r]
+    if tie_slot[e] < 0:  # a plain element: weights 1, straight to its reduced DOFs
+        for r in range(nd):
+            d = vdof[e, r]
+            if d >= 0:
+                out[d] += g[r]
+        return
+    for a in range(rptr[e * nd], rptr[e * nd + nd]):  # its condensation entries, in order
+        out[rdof[a]] += rw[a] * g[rsrc[a]]
 
 
 def _scatter_matrices(Ke, elements, maps, out):
     """out += sum_k T_e^T Ke[k] T_e with e = elements[k] (elements: (k,) int64; maps:
     BlockMap.arrays)."""
-    _, _, _, _, _, dense_pos, tie_slot, pptr, ppos, psrc, pw = maps
+    dense_pos, tie_slot, pptr, ppos, psrc, pw = maps[5:11]
     nd = Ke.shape[1]
     for k in range(len(elements)):
         _add_matrix(elements[k], Ke[k], nd, dense_pos, tie_slot, pptr, ppos, psrc, pw, out)
@@ -51,18 +58,19 @@ def _scatter_matrices(Ke, elements, maps, out):
 
 def _scatter_vectors(ge, elements, maps, out):
     """out += sum_k T_e^T ge[k] with e = elements[k] (ge: (k, nd))."""
-    rptr, ridx, rw, eoff, edof = maps[0], maps[1], maps[2], maps[3], maps[4]
+    rptr, rw, tie_slot, vdof, rdof, rsrc = maps[0], maps[2], maps[6], maps[11], maps[12], maps[13]
     nd = ge.shape[1]
     for k in range(len(elements)):
-        _add_vector(elements[k], ge[k], nd, rptr, ridx, rw, eoff, edof, out)
+        _add_vector(elements[k], ge[k], nd, rptr, rw, tie_slot, vdof, rdof, rsrc, out)
 
 
 if HAVE_NUMBA:  # pragma: no branch
     import numba
 
     _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
     _add_matrix = _jit(_add_matrix)
-    _add_vector = _jit(_add_vector)
+    _add_vector = _inline(_add_vector)
     _scatter_matrices = _jit(_scatter_matrices)
     _scatter_vectors = _jit(_scatter_vectors)
 

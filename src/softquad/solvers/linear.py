@@ -33,7 +33,6 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from softquad._threads import LARGE_SYSTEM
 from softquad.errors import SoftquadError
 
 
@@ -131,14 +130,15 @@ class PardisoSPD:
     4 = 0 no CG; 8 = 0 no iterative refinement beyond what pivot perturbation needs (none in
     SPD mode: a non-positive pivot is error -4); 11 = 0 and 13 = 0 no scaling or matching
     (only used for unsymmetric / indefinite types); 18 = -1 and 19 = -1 report nnz(L) and
-    the factorisation's Mflop; 35 = 1 zero-based indices. For systems of LARGE_SYSTEM unknowns
-    or more (softquad._threads, where MKL also gets its threads), 24 = 1: the two-level
-    factorisation, whose solve phase runs in parallel too. On the AMD EPYC machine (2026-12-16,
-    benchmarks/bench_factor.py, 2 threads) it took the paper arm's factorisation from 136 to
-    112-122 ms and its solve from 12.5 to 4.2 ms (coarse tet10: 242 -> 228 ms, 13.0 -> 5.9 ms),
-    and it is deterministic run to run under CNR. (24 = 10, the "improved" two-level variant,
-    crashed MKL 2026.2 on the coarse tet10 matrix; 24 = 1 on the small coarse tet4 system was
-    no faster.) PARDISO does not report the Mflop in the two-level mode (factor_mflop = -1).
+    the factorisation's Mflop; 35 = 1 zero-based indices; 24 = 1: the two-level
+    factorisation, whose solve phase is also faster (and runs in parallel where MKL has threads).
+    On the AMD EPYC machine (2026-12-16, benchmarks/bench_factor.py against --iparm 24=0) it took
+    the paper arm's factorisation (2 threads) from 136 to 112-122 ms and its solve from 12.5 to
+    4.2 ms (coarse tet10: 242 -> 228 ms, 13.0 -> 5.9 ms), and on one thread the coarse tet4
+    arm's (3.3k unknowns) from 15.0-15.8 to 13.2-13.3 ms and 1.06-1.18 to 0.65-0.76 ms; it is
+    faster on 3D Laplacians from 64 to 8000 unknowns too, and deterministic run to run under
+    CNR. (24 = 10, the "improved" two-level variant, crashed MKL 2026.2 on the coarse tet10
+    matrix.) PARDISO does not report the Mflop in the two-level mode (factor_mflop = -1).
     """
 
     name = "pardiso"
@@ -164,8 +164,7 @@ class PardisoSPD:
         self._iparm = np.zeros(64, dtype=np.int32)
         for k, v in {1: 1, 2: 2, 4: 0, 8: 0, 10: 8, 11: 0, 13: 0, 18: -1, 19: -1, 35: 1}.items():
             self._iparm[k - 1] = v
-        if n >= LARGE_SYSTEM:
-            self._iparm[24 - 1] = 1  # two-level factorisation (class docstring)
+        self._iparm[24 - 1] = 1  # two-level factorisation (class docstring)
         self._perm = np.zeros(max(n, 1), dtype=np.int32)
         self._analysed = False
         self._factored = False
