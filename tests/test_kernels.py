@@ -299,3 +299,51 @@ def test_converged_states_of_fused_and_reference_paths_agree(quadratic, law):
     u_ref = _newton_equilibrium(ref, asm.n, f_red, 1e-9)
     assert np.abs(u_fused).max() > 1e-3  # a real deflection (m), not the rest state
     assert np.abs(u_fused - u_ref).max() <= 1e-6 * np.abs(u_ref).max()
+
+
+@needs_numba
+@pytest.mark.parametrize("quadratic", [False, True])
+@pytest.mark.parametrize("law", LAWS, ids=lambda law: f"{type(law).__name__}-{law.lam:g}")
+@pytest.mark.parametrize("amplitude", [0.05, 0.3])  # 0.3 inverts some elements
+def test_gradient_only_kernels_repeat_the_hessian_kernels_bit_for_bit(quadratic, law, amplitude):
+    """Orders 0 and 1 run their own kernels (fem.gradient_kernels on fem.point_stress tuples);
+    their energies and forces must be the Hessian kernels' (order 2) exactly, so that a
+    gradient does not depend on whether a Hessian was assembled with it. With amplitude 0.3 the
+    corotational law takes its SVD fallback and Neo-Hookean its infinite energy somewhere."""
+    mesh = _mesh(quadratic)
+    kin = element_kinematics(mesh.points, mesh.tets)
+    x = _deformed(mesh, amplitude)
+    E2, g2, _ = element_values(law, x, kin, 2)
+    E1, g1, _ = element_values(law, x, kin, 1)
+    E0, _, _ = element_values(law, x, kin, 0)
+    assert np.array_equal(E1, E2, equal_nan=True) and np.array_equal(E0, E2, equal_nan=True)
+    assert np.array_equal(g1, g2, equal_nan=True)
+    sub = np.array([7, 2, 2, 0])  # a subset, with a repeat, in any order
+    E_sub, g_sub, _ = element_values(law, x, kin, 1, elements=sub)
+    assert np.array_equal(E_sub, E2[sub], equal_nan=True) and np.array_equal(g_sub, g2[sub], equal_nan=True)
+
+
+@needs_numba
+@pytest.mark.parametrize("quadratic", [False, True])
+def test_assembled_gradient_of_a_tied_model_is_the_hessian_paths_bit_for_bit(quadratic):
+    """The gradient-only kernel scatters plain elements by their DOF table and tie elements by
+    their condensation entries (fem.csr_map); the reduced gradient must equal the one the
+    Hessian kernel assembles, bit for bit, and T^T g of the NumPy path to round-off."""
+    from softquad.arm.scene import build_arm_scene
+    from softquad.fem.elastic import assemble_elastic
+    from softquad.system.system import System
+
+    s = System(build_arm_scene(level="coarse", order=2 if quadratic else 1).model)
+    a = s.assembler
+    rng = np.random.default_rng(5)
+    x = s.rest_positions + 1e-3 * rng.standard_normal(s.rest_positions.shape)
+    for t in s.elastic_terms:
+        assert a.block(t.name).n_tie_elements > 0 or "spine" in t.name
+        g1, g2, h2 = np.zeros(a.n), np.zeros(a.n), np.zeros(a.nnz)
+        E1 = assemble_elastic(a, t.name, t.law, x, t.kinematics, 1, False, g1, None)
+        E2 = assemble_elastic(a, t.name, t.law, x, t.kinematics, 2, False, g2, h2)
+        assert E1 == E2 and np.array_equal(g1, g2)
+        _, g_el, _ = element_values_numpy(t.law, x, t.kinematics, 1, False)
+        g_ref = np.zeros(a.n)
+        a.add_element_vectors(t.name, g_el, g_ref)
+        _close(g1, g_ref, 1e-12)

@@ -48,7 +48,7 @@ class BlockMap:
     ppos: np.ndarray = field(default_factory=_empty_int)  # CSR position of each pair
     psrc: np.ndarray = field(default_factory=_empty_int)  # int32 source entry r nd + c
     pw: np.ndarray = field(default_factory=lambda: np.zeros(0))  # float64 weight w_r w_c
-    vdof: np.ndarray = field(default_factory=_empty_int)  # (m, nd) reduced DOF of a plain element's DOF, -1 fixed
+    vdof: np.ndarray = field(default_factory=_empty_int)  # (m, nd) plain elements' reduced DOFs, -1 fixed
     rdof: np.ndarray = field(default_factory=_empty_int)  # per condensation entry: its reduced DOF ...
     rsrc: np.ndarray = field(default_factory=_empty_int)  # ... and its element DOF r (int32)
     _operators: tuple | None = None  # NumPy fallback: (matrix scatter, vector scatter)

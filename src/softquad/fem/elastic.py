@@ -24,7 +24,6 @@ import numpy as np
 from softquad.errors import SoftquadError
 from softquad.fem import gradient_kernels as gk
 from softquad.fem import law_kernels as lk
-from softquad.fem import scatter
 from softquad.fem.kernels import HAVE_NUMBA, literally
 from softquad.fem.kinematics import (
     ElementKinematics,
@@ -113,12 +112,29 @@ def _assemble(code, order, project, mu, lam, x, nodes, G, W, maps, E, grad, hess
     P = np.empty((3, 3))
     g = np.empty((nn, 3))
     K = np.empty((nd, nd))
+    Kf = K.reshape(nd * nd)
+    gf = g.reshape(nd)
+    # The scatters of fem.scatter written out (its docstring says why).
     for e in range(nodes.shape[0]):
         E[e] = _element(code, mu, lam, x, nodes, G, W, e, order, project, K, g, F, P, sc)
-        if order >= 1:
-            scatter.add_vector(e, g.reshape(nd), nd, rptr, rw, tie_slot, vdof, rdof, rsrc, grad)
-        if order >= 2:
-            scatter.add_matrix(e, K, nd, dense_pos, tie_slot, pptr, ppos, psrc, pw, hess)
+        t = tie_slot[e]
+        if order >= 1 and t < 0:
+            for r in range(nd):
+                d = vdof[e, r]
+                if d >= 0:
+                    grad[d] += gf[r]
+        elif order >= 1:
+            for a in range(rptr[e * nd], rptr[e * nd + nd]):
+                grad[rdof[a]] += rw[a] * gf[rsrc[a]]
+        if order >= 2 and t < 0:
+            for r in range(nd):
+                for c in range(nd):
+                    p = dense_pos[e, r, c]
+                    if p >= 0:
+                        hess[p] += K[r, c]
+        elif order >= 2:
+            for k in range(pptr[t], pptr[t + 1]):
+                hess[ppos[k]] += pw[k] * Kf[psrc[k]]
 
 
 def _variant(code: int, order: int, project: bool) -> tuple[int, int, int]:

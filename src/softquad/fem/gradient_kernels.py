@@ -27,7 +27,7 @@ def _gradients(code, order, to_csr, mu, lam, x, nodes, G, W, elements, E, g_out,
                rptr, rw, tie_slot, vdof, rdof, rsrc, grad):  # fmt: skip
     """Energies E[k] of elements[k] (to_csr: of every element, in mesh order) and, with
     order 1, their gradients: into g_out[k] (nn, 3), or (to_csr) added to the reduced
-    gradient `grad` through the block's maps (softquad.fem.csr_map, as scatter.add_vector)."""
+    gradient `grad` through the block's maps (softquad.fem.csr_map, as scatter.scatter_vectors)."""
     literally(code)
     literally(order)
     literally(to_csr)
@@ -77,7 +77,7 @@ def _gradients(code, order, to_csr, mu, lam, x, nodes, G, W, elements, E, g_out,
                     g[3 * a + 2] += w * (P[6] * g0 + P[7] * g1 + P[8] * g2)
         E[k] = energy
         if order >= 1 and to_csr:
-            # scatter.add_vector, written out: as a call it costs twice the scatter itself.
+            # fem.scatter's vector scatter, written out (its docstring says why).
             if tie_slot[e] < 0:
                 for r in range(nd):
                     d = vdof[e, r]
