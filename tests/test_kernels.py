@@ -347,3 +347,31 @@ def test_assembled_gradient_of_a_tied_model_is_the_hessian_paths_bit_for_bit(qua
         g_ref = np.zeros(a.n)
         a.add_element_vectors(t.name, g_el, g_ref)
         _close(g1, g_ref, 1e-12)
+
+
+@needs_numba
+def test_the_element_kernels_load_from_the_disk_cache_in_a_new_process():
+    """Every process would otherwise recompile them (about 1 s per law and order): numba finds
+    a closure in its disk cache again only when its closure variables are plain values."""
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np\n"
+        "from softquad.arm.scene import build_arm_scene\n"
+        "from softquad.fem import elastic\n"
+        "from softquad.system.system import System\n"
+        "s = System(build_arm_scene(level='tiny', order=1).model)\n"
+        "for order in (0, 1, 2):\n"
+        "    s.evaluate_at(s.rest_positions, order)\n"
+        "misses = 0\n"
+        "for t in s.elastic_terms:\n"
+        "    element_values = elastic.element_values(t.law, s.rest_positions, t.kinematics, 1)\n"
+        "    for order in (0, 1, 2):\n"
+        "        for f in elastic._entries(*elastic._variant(elastic.law_code(t.law), order, False)):\n"
+        "            misses += sum(f.stats.cache_misses.values())\n"
+        "print(misses)\n"
+    )
+    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True) for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), runs[-1].stderr[-2000:]
+    assert int(runs[1].stdout.split()[-1]) == 0  # the second process compiled nothing

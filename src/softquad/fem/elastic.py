@@ -22,8 +22,8 @@ import functools
 import numpy as np
 
 from softquad.errors import SoftquadError
-from softquad.fem import gradient_kernels as gk
 from softquad.fem import law_kernels as lk
+from softquad.fem.gradient_kernels import gradients as _gradients
 from softquad.fem.kernels import HAVE_NUMBA, literally
 from softquad.fem.kinematics import (
     ElementKinematics,
@@ -150,18 +150,19 @@ def _entries(code: int, order: int, project: int):
     tens of ms; a closure over ints is compiled once and disk-cached per variant.)"""
     CODE, ORDER, PROJECT = code, order, project
     if order <= 1:  # energies and gradients: the gradient-only kernels (fem.gradient_kernels)
-        gradients = gk.gradients
-        none = np.zeros(0, np.int64)
+        # (Only the ints are closure variables: a closure over arrays or dispatchers is not
+        # found in numba's disk cache again, and recompiled in every process.)
 
         def values(mu, lam, x, nodes, G, W, elements, E, g, K):
-            gradients(CODE, ORDER, False, mu, lam, x, nodes, G, W, elements, E, g,
-                      none, np.zeros(0), none, np.zeros((0, 0), np.int64), none, np.zeros(0, np.int32),
-                      np.zeros(0))  # fmt: skip
+            none = np.zeros(0, np.int64)
+            _gradients(CODE, ORDER, False, mu, lam, x, nodes, G, W, elements, E, g,
+                       none, np.zeros(0), none, np.zeros((0, 0), np.int64), none, np.zeros(0, np.int32),
+                       np.zeros(0))  # fmt: skip
 
         def assemble(mu, lam, x, nodes, G, W, maps, E, grad, hess):
             rptr, rw, tie_slot, vdof, rdof, rsrc = maps[0], maps[2], maps[6], maps[11], maps[12], maps[13]
-            gradients(CODE, ORDER, True, mu, lam, x, nodes, G, W, none, E, np.zeros((0, 0, 3)),
-                      rptr, rw, tie_slot, vdof, rdof, rsrc, grad)  # fmt: skip
+            _gradients(CODE, ORDER, True, mu, lam, x, nodes, G, W, np.zeros(0, np.int64), E,
+                       np.zeros((0, 0, 3)), rptr, rw, tie_slot, vdof, rdof, rsrc, grad)  # fmt: skip
 
     else:
 
