@@ -4,8 +4,9 @@
 
 bench_step's scenario (gravity, 20 kPa in cavities 2 and 4 of every arm, then +1 kPa per
 dt = 0.01 s implicit Euler step), one warm-up step, then STEPS timed steps: process CPU and wall
-ms per step, the factorisations of each step, the peak resident memory. Run each arm count in
-its own process (clean peak memory).
+ms per step (mean, and the median and each step's wall time: the first timed step after the
+warm-up measured slower, more so with four arms), the factorisations of each step, the peak
+resident memory. Run each arm count in its own process (clean peak memory).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ def main(n_arms: int, level: str, steps: int) -> None:
     print(
         f"n_arms={n_arms} level={level} cpu_ms_per_step={1e3 * np.mean(cpu):.0f} "
         f"(min {1e3 * min(cpu):.0f}) wall_ms={1e3 * np.mean(wall):.0f} "
+        f"(median {1e3 * np.median(wall):.0f}, each {[round(1e3 * w) for w in wall]}) "
         f"factorizations={factorizations} peak_MB={peak_mb:.0f}"
     )
 
