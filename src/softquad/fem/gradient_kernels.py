@@ -4,8 +4,8 @@ Of the ~9 evaluations of a converged paper-arm step, all but about one are gradi
 (the chord iterations of solvers.newton need no Hessian), so this path gets its own kernel:
 one loop body per element with the deformation gradient, the law's stress (softquad.fem.
 point_stress, on tuples), the nodal forces and the scatter into the reduced gradient all in
-it, and no call that passes arrays (each such call costs reference counting and blocks
-inlining; point_stress has the measurement). The values are bit for bit those of the Hessian
+it, and no call that passes arrays (such calls measured dearer than their arithmetic;
+point_stress has the measurement). The values are bit for bit those of the Hessian
 kernels' path (softquad.fem.elastic._element with law_kernels), which the tests check:
 the same sums in the same order.
 

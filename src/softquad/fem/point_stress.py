@@ -4,12 +4,13 @@ gradient-only element kernels (softquad.fem.gradient_kernels).
 The same laws, and the same arithmetic in the same order, as softquad.fem.law_kernels
 (_det_cof, _energy_stress, _polar, _corotational_from_rotation), so the values agree bit for
 bit; only the data layout differs. F and P are 9-tuples in row-major order (F[i, j] = F[3 i + j]).
-Why tuples: a numba call that takes arrays increments and decrements each array's reference
-count (atomic operations) and cannot be inlined cleanly; on tuples of floats the functions
-compile to register code that LLVM inlines into the element loop. On the AMD EPYC machine
-(2026-12-17) that took the coarse tet4 actuator's gradient refill (3802 Stable Neo-Hookean
-tets, fused with the scatter) from 0.88 to 0.40 ms, and numba's IR-level inlining
-(inline="always") did not remove the overhead (benchmarks/bench_kernels.py, "fused order1").
+Why tuples: per-point calls that take arrays measured dearer than their arithmetic (likely
+numba's reference counting of each array argument, which also keeps LLVM from inlining them);
+on tuples of floats the functions compile to register code that LLVM can inline into the
+element loop. On the AMD EPYC machine (2026-12-17), together with the written-out scatter
+(fem.scatter), that took the coarse tet4 actuator's gradient refill (3802 Stable Neo-Hookean
+tets) from 1.07 to 0.40 ms and the paper spine's (7787 corotational tets) from 5.41 to 1.38 ms
+(benchmarks/bench_kernels.py --case coarse4 / paper4, "fused order1").
 
 corotational() returns ok = False where the polar iteration does not serve (an inverted F, or
 no convergence); the caller then uses the array path with the SVD (law_kernels), as the

@@ -9,8 +9,9 @@ go straight to its reduced DOFs vdof[e], a tie element's through its condensatio
 g_red[R_e] += T_e^T g_e (the same additions in the same order as through the rows, bit for bit).
 
 The loops are written out in each kernel that scatters (here, fem.elastic._assemble,
-fem.gradient_kernels) rather than called per element: a numba call that passes arrays costs
-reference counting on each, and IR-level inlining (inline="always") kept that cost. On the AMD
+fem.gradient_kernels) rather than called per element: a per-element numba call that passes
+arrays measured dearer than the additions (likely the reference counting of each array), and
+IR-level inlining (inline="always") kept that cost. On the AMD
 EPYC machine (2026-12-17) the coarse tet4 actuator's vector scatter (3802 tets, 1243 of them
 tied) took 0.34 ms as a per-element call, inlined or not, and 0.12 ms written out (ad hoc).
 
