@@ -146,10 +146,10 @@ def test_svd3_matches_the_rotation_variant_svd():
 
 @needs_numba
 def test_polar_rotation_is_the_rotation_of_the_svd():
-    """The corotational energy and stress (orders 0 and 1) take R from the polar iteration
-    (law_kernels.polar); it must be the rotation-variant SVD's U V^T, and give up on
-    inverted F (where the kernel falls back to the SVD)."""
-    from softquad.fem.law_kernels import det_cof, polar
+    """The corotational energy and stress take R from the polar iteration
+    (point_stress.polar); it must be the rotation-variant SVD's U V^T, and give up on
+    inverted F (where the kernels fall back to the SVD form)."""
+    from softquad.fem.point_stress import polar
 
     rng = np.random.default_rng(5)
     Q = np.linalg.qr(rng.standard_normal((400, 3, 3)))[0]
@@ -160,13 +160,12 @@ def test_polar_rotation_is_the_rotation_of_the_svd():
     F[3] = Q[3] @ np.diag([1.0, 1.0, 1e-6])  # nearly singular, not inverted
     U, _, V = svd3_batch(F)
     R_svd = np.einsum("pik,pjk->pij", U, V)
-    R, T, cof = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for p in range(len(F)):
-        J = det_cof(F[p], cof)
-        assert polar(F[p], J, cof, R, T), p
+        ok, R = polar(tuple(F[p].ravel()))
+        assert ok, p
+        R = np.array(R).reshape(3, 3)
         assert np.abs(R - R_svd[p]).max() <= 1e-13 * max(1.0, np.linalg.cond(F[p]) * 1e-3), p
-    inverted = np.diag([1.0, 1.0, -0.5])
-    assert not polar(inverted, det_cof(inverted, cof), cof, R, T)
+    assert not polar(tuple(np.diag([1.0, 1.0, -0.5]).ravel()))[0]
 
 
 @needs_numba

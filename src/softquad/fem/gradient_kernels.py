@@ -6,8 +6,8 @@ one loop body per element with the deformation gradient, the law's stress (softq
 point_stress, on tuples), the nodal forces and the scatter into the reduced gradient all in
 it, and no call that passes arrays (such calls measured dearer than their arithmetic;
 point_stress has the measurement). The values are bit for bit those of the Hessian
-kernels' path (softquad.fem.elastic._element with law_kernels), which the tests check:
-the same sums in the same order.
+kernels' path (softquad.fem.elastic._element with law_kernels), which the tests check: both
+take psi and P from point_stress and form F and the forces by the same sums in the same order.
 
   E_e = sum_q W psi(F_q),   g_e[a] = sum_q W P(F_q) G_a,   F_q = sum_a x_a (x) G_a.
 """
@@ -56,12 +56,11 @@ def _gradients(code, order, to_csr, mu, lam, x, nodes, G, W, elements, E, g_out,
             F = (Fa[0], Fa[1], Fa[2], Fa[3], Fa[4], Fa[5], Fa[6], Fa[7], Fa[8])
             if code == lk.COROT:
                 ok, psi, P = ps.corotational(mu, lam, F)
-                if not ok:  # inverted or not converged: the SVD path
+                if not ok:  # inverted or not converged: the SVD form (law_kernels)
                     for i in range(3):
                         for j in range(3):
                             Farr[i, j] = F[3 * i + j]
-                    J = lk.det_cof(Farr, sc[0])
-                    psi = lk.corotational_energy_stress(mu, lam, Farr, J, sc[0], sc[1], sc[2], sc[3], Parr, 1)
+                    psi = lk.corotational_svd(mu, lam, Farr, sc[1], sc[2], sc[3], Parr)
                     P = (
                         Parr[0, 0], Parr[0, 1], Parr[0, 2], Parr[1, 0], Parr[1, 1], Parr[1, 2],
                         Parr[2, 0], Parr[2, 1], Parr[2, 2],

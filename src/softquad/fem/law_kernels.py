@@ -20,17 +20,16 @@ import math
 
 import numpy as np
 
+from softquad.fem import point_stress as ps
 from softquad.fem.kernels import HAVE_NUMBA, literally
+from softquad.fem.point_stress import COROT, LINEAR, NH, SNH
 from softquad.fem.svd3 import svd3, sym_eig3
 
-SNH, NH, COROT, LINEAR = 0, 1, 2, 3
+__all__ = ["COROT", "LINEAR", "NH", "SNH", "corotational_svd", "det_cof", "make_scratch", "point"]
+
 #: Floor of s_i + s_j in the corotational twist eigenvalue (materials.corotational).
 TWIST_FLOOR = 1e-12
 _R2 = 1.0 / math.sqrt(2.0)
-#: Polar iterations before the corotational energy / stress fall back to the SVD.
-MAX_POLAR_ITERATIONS = 20
-#: A polar step below this (Frobenius) leaves an error of about its square: round-off.
-POLAR_STEP_TOL = 1e-9
 
 
 def _det_cof(F, Cof):
@@ -47,123 +46,20 @@ def _det_cof(F, Cof):
     return F[0, 0] * Cof[0, 0] + F[0, 1] * Cof[0, 1] + F[0, 2] * Cof[0, 2]
 
 
-def _polar(F, J, Cof, R, T):
-    """R = the rotation of the polar decomposition F = R S (det F = J > 0; Cof = cof F), by
-    Higham's scaled Newton iteration X <- (z X + X^-T / z) / 2, z = det(X)^(-1/3) (Higham,
-    Functions of Matrices, 2008, sec. 8.6), quadratically convergent. It is the same R as
-    U V^T of the rotation-variant SVD, at a fraction of the cost (the corotational energy and
-    stress need only R). T: a 3x3 scratch. Returns False (R unusable) when it does not
-    converge in MAX_POLAR_ITERATIONS; the caller then uses the SVD."""
-    for i in range(3):
-        for j in range(3):
-            R[i, j] = F[i, j]
-            T[i, j] = Cof[i, j]
-    det = J
-    for _ in range(MAX_POLAR_ITERATIONS):
-        if not det > 0.0:
-            return False
-        # The scaling speeds up the first steps of a far-from-orthogonal X; near det X = 1 it
-        # is about 1 and costs a pow, so the plain Newton step is taken there.
-        z = 1.0 if abs(det - 1.0) < 0.05 else det ** (-1.0 / 3.0)
-        zi = 1.0 / (z * det)  # X^-T / z = cof(X) / (z det X)
-        step = 0.0
-        for i in range(3):
-            for j in range(3):
-                new = 0.5 * (z * R[i, j] + zi * T[i, j])
-                step += (new - R[i, j]) ** 2
-                R[i, j] = new
-        if step <= POLAR_STEP_TOL * POLAR_STEP_TOL:
-            return True
-        det = _det_cof(R, T)
-    return False
-
-
-def _corotational_from_rotation(mu, lam, F, R, P, order):
-    """Corotational psi and P from the polar rotation R (materials.corotational):
-    psi = mu |F - R|^2 + lam/2 tr(R^T F - I)^2, P = 2 mu (F - R) + lam tr(R^T F - I) R, with
-    D = F - R formed first so that small strains keep their relative accuracy
-    (tr(R^T F) - 3 = R : D since R : R = 3). The same values as the SVD form, in which
-    |F - R|^2 = sum (s_i - 1)^2 and tr(R^T F) = sum s_i. (No numba.literally here: in a callee
-    of _point it measured about 0.5 us per call, ad hoc.)"""
-    dd = 0.0
-    rd = 0.0
-    for i in range(3):
-        for j in range(3):
-            d = F[i, j] - R[i, j]
-            dd += d * d
-            rd += R[i, j] * d
-    if order >= 1:
-        for i in range(3):
-            for j in range(3):
-                P[i, j] = 2.0 * mu * (F[i, j] - R[i, j]) + lam * rd * R[i, j]
-    return mu * dd + 0.5 * lam * rd * rd
-
-
-def _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order):
-    """Corotational psi (and P when order >= 1), which need only the rotation: the polar
-    iteration (U holds R), or the SVD where F is inverted or the iteration does not converge.
-    (No numba.literally here either, see _corotational_from_rotation.)"""
-    if _polar(F, J, Cof, U, V):
-        return _corotational_from_rotation(mu, lam, F, U, P, order)
+def _corotational_svd(mu, lam, F, U, s, V, P):
+    """Corotational psi, and P into P, in the SVD form (materials.corotational): with the
+    rotation-variant SVD F = U diag(s) V^T (computed here into U, s, V), R = U V^T,
+    psi = mu sum (s_i - 1)^2 + lam/2 (sum s_i - 3)^2, P = 2 mu (F - R) + lam (sum s_i - 3) R.
+    The fallback of point_stress.corotational where the polar iteration does not serve
+    (an inverted F)."""
     svd3(F, U, s, V)
-    return _energy_stress(COROT, mu, lam, F, J, Cof, U, s, V, P, order)
-
-
-def _energy_stress(code, mu, lam, F, J, Cof, U, s, V, P, order):
-    """psi at F (and P into P when order >= 1). Cof = cof F and J = det F are given; U, s, V
-    (the rotation-variant SVD) only for COROT."""
-    literally(code)
-    literally(order)
-    if code == SNH:
-        kap = lam + mu
-        alpha = 1.0 + mu / kap
-        ic = 0.0
-        for i in range(3):
-            for j in range(3):
-                ic += F[i, j] * F[i, j]
-        if order >= 1:
-            c = kap * (J - alpha)
-            for i in range(3):
-                for j in range(3):
-                    P[i, j] = mu * F[i, j] + c * Cof[i, j]
-        return 0.5 * (mu * (ic - 3.0) + kap * (J - alpha) ** 2)
-    if code == NH:
-        if not J > 0.0:
-            if order >= 1:
-                for i in range(3):
-                    for j in range(3):
-                        P[i, j] = np.nan
-            return np.inf
-        lnj = math.log(J)
-        ic = 0.0
-        for i in range(3):
-            for j in range(3):
-                ic += F[i, j] * F[i, j]
-        if order >= 1:
-            c = (lam * lnj - mu) / J
-            for i in range(3):
-                for j in range(3):
-                    P[i, j] = mu * F[i, j] + c * Cof[i, j]
-        return 0.5 * mu * (ic - 3.0) - mu * lnj + 0.5 * lam * lnj * lnj
-    if code == COROT:
-        tr = s[0] + s[1] + s[2]
-        if order >= 1:
-            c = lam * (tr - 3.0) - 2.0 * mu
-            for i in range(3):
-                for j in range(3):
-                    R = U[i, 0] * V[j, 0] + U[i, 1] * V[j, 1] + U[i, 2] * V[j, 2]
-                    P[i, j] = 2.0 * mu * F[i, j] + c * R
-        return mu * ((s[0] - 1.0) ** 2 + (s[1] - 1.0) ** 2 + (s[2] - 1.0) ** 2) + 0.5 * lam * (tr - 3.0) ** 2
-    # LINEAR: eps = sym(F) - I
-    tr = F[0, 0] + F[1, 1] + F[2, 2] - 3.0
-    ee = 0.0
+    tr = s[0] + s[1] + s[2]
+    c = lam * (tr - 3.0) - 2.0 * mu
     for i in range(3):
         for j in range(3):
-            e = 0.5 * (F[i, j] + F[j, i]) - (1.0 if i == j else 0.0)
-            ee += e * e
-            if order >= 1:
-                P[i, j] = 2.0 * mu * e + (lam * tr if i == j else 0.0)
-    return mu * ee + 0.5 * lam * tr * tr
+            R = U[i, 0] * V[j, 0] + U[i, 1] * V[j, 1] + U[i, 2] * V[j, 2]
+            P[i, j] = 2.0 * mu * F[i, j] + c * R
+    return mu * ((s[0] - 1.0) ** 2 + (s[1] - 1.0) ** 2 + (s[2] - 1.0) ** 2) + 0.5 * lam * (tr - 3.0) ** 2
 
 
 def _eigenvalues(code, mu, lam, s, ev, Hs):
@@ -355,26 +251,35 @@ def _point(code, mu, lam, F, G, w, nn, order, project, P, K, sc):
     literally(project)
     Cof, U, s, V, ev, Hs, Z, coef, h, gv, d = sc
     J = _det_cof(F, Cof)
-    # Corotational psi and P come from the polar rotation at every order, so that a gradient
-    # is the same bit for bit whether or not the Hessian is assembled with it; the SVD (U, s,
-    # V) serves the Hessian's eigenmodes only. (Orders 0-1 return first: with the SVD's code
-    # in the same branch they measured 20 % slower, ad hoc.)
-    if code == COROT and order <= 1:
-        return w * _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order)
+    # psi and P from point_stress, as in the gradient-only kernels (fem.gradient_kernels): a
+    # gradient is the same bit for bit whether or not the Hessian is assembled with it.
+    Ft = (F[0, 0], F[0, 1], F[0, 2], F[1, 0], F[1, 1], F[1, 2], F[2, 0], F[2, 1], F[2, 2])
     if code == COROT:
-        psi = _corotational_energy_stress(mu, lam, F, J, Cof, U, s, V, P, order)
-        svd3(F, U, s, V)
-        _add_corotational(mu, lam, U, s, V, G, w, nn, K, h, project == 1, ev, coef, Z, gv, d)
+        ok, psi, Pt = ps.corotational(mu, lam, Ft)
+        if ok:
+            _set_matrix(Pt, P)
+        else:
+            psi = _corotational_svd(mu, lam, F, U, s, V, P)
+        if order >= 2:  # the SVD serves the Hessian's eigenmodes
+            svd3(F, U, s, V)
+            _add_corotational(mu, lam, U, s, V, G, w, nn, K, h, project == 1, ev, coef, Z, gv, d)
         return w * psi
-    if order >= 2 and project == 1 and code != LINEAR:
-        svd3(F, U, s, V)
-    psi = _energy_stress(code, mu, lam, F, J, Cof, U, s, V, P, order)
+    psi, Pt = ps.energy_stress(code, mu, lam, Ft)
+    _set_matrix(Pt, P)
     if order >= 2:
         _add_closed_form(code, mu, lam, F, J, Cof, G, w, nn, K, h)
         if project == 1 and code != LINEAR:
+            svd3(F, U, s, V)
             _eigenvalues(code, mu, lam, s, ev, Hs)
             _remove_negative_modes(K, G, w, nn, U, V, Z, ev, Hs, coef, gv, d)
     return w * psi
+
+
+def _set_matrix(T, M):
+    """M[i, j] = T[3 i + j] (a row-major 9-tuple into a 3x3 array)."""
+    M[0, 0], M[0, 1], M[0, 2] = T[0], T[1], T[2]
+    M[1, 0], M[1, 1], M[1, 2] = T[3], T[4], T[5]
+    M[2, 0], M[2, 1], M[2, 2] = T[6], T[7], T[8]
 
 
 def make_scratch(nn: int):
@@ -403,13 +308,8 @@ if HAVE_NUMBA:  # pragma: no branch
     _jit = numba.njit(cache=True, error_model="numpy")
     # Rebind the module names: the jitted functions resolve each other through these globals.
     _det_cof = _jit(_det_cof)
-    _energy_stress = _jit(_energy_stress)
-    # The polar path is small: inlined at the numba IR level it measured 4.8 -> 4.2 ms for the
-    # paper spine's gradient (7787 tets, ad hoc), with no longer compilation.
-    _inline = numba.njit(cache=True, error_model="numpy", inline="always")
-    _polar = _inline(_polar)
-    _corotational_from_rotation = _inline(_corotational_from_rotation)
-    _corotational_energy_stress = _inline(_corotational_energy_stress)
+    _corotational_svd = _jit(_corotational_svd)
+    _set_matrix = _jit(_set_matrix)
     _eigenvalues = _jit(_eigenvalues)
     _add_closed_form = _jit(_add_closed_form)
     # The rank-one mode updates stay separate functions (compiled once, not per variant).
@@ -422,5 +322,4 @@ if HAVE_NUMBA:  # pragma: no branch
 #: Public entry points (compiled where numba is available).
 point = _point
 det_cof = _det_cof
-polar = _polar
-corotational_energy_stress = _corotational_energy_stress
+corotational_svd = _corotational_svd

@@ -1,20 +1,23 @@
-"""Energy density psi and PK1 stress P at one integration point, on tuples: the hot path of the
-gradient-only element kernels (softquad.fem.gradient_kernels).
+"""Energy density psi and PK1 stress P at one integration point, for every material law: the
+one implementation the element kernels share (the gradient-only ones, fem.gradient_kernels, and
+the Hessian ones through law_kernels._point).
 
-The same laws, and the same arithmetic in the same order, as softquad.fem.law_kernels
-(_det_cof, _energy_stress, _polar, _corotational_from_rotation), so the values agree bit for
-bit; only the data layout differs. F and P are 9-tuples in row-major order (F[i, j] = F[3 i + j]).
-Why tuples: per-point calls that take arrays measured dearer than their arithmetic (likely
-numba's reference counting of each array argument, which also keeps LLVM from inlining them);
-on tuples of floats the functions compile to register code that LLVM can inline into the
-element loop. On the AMD EPYC machine (2026-12-17), together with the written-out scatter
-(fem.scatter), that took the coarse tet4 actuator's gradient refill (3802 Stable Neo-Hookean
-tets) from 1.07 to 0.40 ms and the paper spine's (7787 corotational tets) from 5.41 to 1.38 ms
-(benchmarks/bench_kernels.py --case coarse4 / paper4, "fused order1").
+Each law mirrors softquad.materials (the reference, which the tests compare against). F and P
+are 9-tuples in row-major order (F[i, j] = F[3 i + j]). Why tuples: per-point calls that take
+arrays measured dearer than their arithmetic (likely numba's reference counting of each array
+argument, which also keeps LLVM from inlining them); on tuples of floats the functions compile
+to register code that LLVM can inline into the element loop. On the AMD EPYC machine
+(2026-12-17), together with the written-out scatter (fem.scatter), that took the coarse tet4
+actuator's gradient refill (3802 Stable Neo-Hookean tets) from 1.07 to 0.40 ms and the paper
+spine's (7787 corotational tets) from 5.41 to 1.38 ms (benchmarks/bench_kernels.py --case
+coarse4 / paper4, "fused order1").
 
-corotational() returns ok = False where the polar iteration does not serve (an inverted F, or
-no convergence); the caller then uses the array path with the SVD (law_kernels), as the
-Hessian kernels do.
+The corotational law needs only the rotation R of the polar decomposition F = R S, from
+Higham's scaled Newton iteration (polar). Where it does not serve (an inverted F, or no
+convergence) corotational() returns ok = False and the caller uses the SVD form
+(law_kernels.corotational_svd).
+
+Law codes: SNH Stable Neo-Hookean, NH Neo-Hookean, COROT corotational, LINEAR small strain.
 """
 
 from __future__ import annotations
@@ -22,13 +25,18 @@ from __future__ import annotations
 import math
 
 from softquad.fem.kernels import HAVE_NUMBA
-from softquad.fem.law_kernels import COROT, LINEAR, MAX_POLAR_ITERATIONS, NH, POLAR_STEP_TOL, SNH
 
-__all__ = ["COROT", "LINEAR", "NH", "SNH", "cofactor", "corotational", "energy_stress"]
+__all__ = ["COROT", "LINEAR", "NH", "SNH", "cofactor", "corotational", "energy_stress", "polar"]
+
+SNH, NH, COROT, LINEAR = 0, 1, 2, 3
+#: Polar iterations before the corotational energy / stress fall back to the SVD.
+MAX_POLAR_ITERATIONS = 20
+#: A polar step below this (Frobenius) leaves an error of about its square: round-off.
+POLAR_STEP_TOL = 1e-9
 
 
 def cofactor(F):
-    """cof F (d det F / dF) and det F, as law_kernels._det_cof."""
+    """cof F (d det F / dF) and det F (the same expressions as law_kernels._det_cof)."""
     c0 = F[4] * F[8] - F[5] * F[7]
     c1 = F[5] * F[6] - F[3] * F[8]
     c2 = F[3] * F[7] - F[4] * F[6]
@@ -58,7 +66,8 @@ def _plus(a, A, c, C):
 
 
 def energy_stress(code, mu, lam, F):
-    """(psi, P) of the laws without a rotation: SNH, NH and LINEAR (law_kernels._energy_stress)."""
+    """(psi, P) of the laws without a rotation: SNH, NH (infinite energy and NaN stress where
+    det F <= 0) and LINEAR."""
     if code == SNH:
         Cof, J = cofactor(F)
         kap = lam + mu
@@ -90,17 +99,21 @@ def energy_stress(code, mu, lam, F):
     return mu * ee + 0.5 * lam * tr * tr, P
 
 
-def corotational(mu, lam, F):
-    """(ok, psi, P) of the corotational law from the polar rotation R of F by Higham's scaled
-    Newton iteration (law_kernels._polar and _corotational_from_rotation, step for step)."""
+def polar(F):
+    """(ok, R): the rotation of the polar decomposition F = R S by Higham's scaled Newton
+    iteration X <- (z X + X^-T / z) / 2, z = det(X)^(-1/3) (Higham, Functions of Matrices,
+    2008, sec. 8.6), quadratically convergent: the same R as U V^T of the rotation-variant SVD,
+    at a fraction of the cost. ok = False where det F <= 0 or it does not converge in
+    MAX_POLAR_ITERATIONS."""
     T, det = cofactor(F)
     R = F
-    converged = False
     for _ in range(MAX_POLAR_ITERATIONS):
         if not det > 0.0:
-            break
+            return False, R
+        # The scaling speeds up the first steps of a far-from-orthogonal X; near det X = 1 it
+        # is about 1 and costs a pow, so the plain Newton step is taken there.
         z = 1.0 if abs(det - 1.0) < 0.05 else det ** (-1.0 / 3.0)
-        zi = 1.0 / (z * det)
+        zi = 1.0 / (z * det)  # X^-T / z = cof(X) / (z det X)
         new = (
             0.5 * (z * R[0] + zi * T[0]), 0.5 * (z * R[1] + zi * T[1]), 0.5 * (z * R[2] + zi * T[2]),
             0.5 * (z * R[3] + zi * T[3]), 0.5 * (z * R[4] + zi * T[4]), 0.5 * (z * R[5] + zi * T[5]),
@@ -111,10 +124,18 @@ def corotational(mu, lam, F):
             step += (new[k] - R[k]) ** 2
         R = new
         if step <= POLAR_STEP_TOL * POLAR_STEP_TOL:
-            converged = True
-            break
+            return True, R
         T, det = cofactor(R)
-    if not converged:
+    return False, R
+
+
+def corotational(mu, lam, F):
+    """(ok, psi, P) of the corotational law (materials.corotational) from the polar rotation R:
+    psi = mu |F - R|^2 + lam/2 tr(R^T F - I)^2, P = 2 mu (F - R) + lam tr(R^T F - I) R, with
+    D = F - R formed first so that small strains keep their relative accuracy
+    (tr(R^T F) - 3 = R : D since R : R = 3). ok = False where polar() does not serve."""
+    ok, R = polar(F)
+    if not ok:
         return False, 0.0, F
     dd = 0.0
     rd = 0.0
@@ -141,4 +162,5 @@ if HAVE_NUMBA:  # pragma: no branch
     _sum_sq = _jit(_sum_sq)
     _plus = _jit(_plus)
     energy_stress = _jit(energy_stress)
+    polar = _jit(polar)
     corotational = _jit(corotational)
