@@ -100,7 +100,7 @@ class NewtonIntegrator:
         self.linear_solver_name = linear_solver
 
     def solver(self, system: System, symmetric: bool = True):
-        return system.linear_solver(self.linear_solver_name, symmetric)
+        return system.linear_solver(self.linear_solver_name, symmetric, self.newton.factor_precision)
 
     @staticmethod
     def diagnose(system: System, prescribed_scale: float):
@@ -162,7 +162,21 @@ class NewtonIntegrator:
             matrix=system.assembler.csr,
             held=held,
             memory=memory,
+            rotations=self.rotations(system) if self.newton.rotate_factor else None,
         )
+
+    @staticmethod
+    def rotations(system: System):
+        """(u_anchor, u) -> the per-node rotations between the two configurations, or None
+        where the system's unknowns are not whole nodes (system.node_rotations)."""
+        nr = system.node_rotations
+        if nr is None:
+            return None
+
+        def rotations(u_anchor, u):
+            return nr.rotations(system.positions(u_anchor), system.positions(u))
+
+        return rotations
 
 
 def timed() -> float:

@@ -170,9 +170,9 @@ class ArmSystem(System):
         return np.asarray(self.dofmap.T.T @ (self.mass_full @ self.rigid_modes(x)))
 
     # ------------------------------------------------------------------ solver
-    def linear_solver(self, backend: str | None = None, symmetric: bool = True):
+    def linear_solver(self, backend: str | None = None, symmetric: bool = True, precision: str = "double"):
         if symmetric or not pardiso_available():
-            return super().linear_solver(backend, symmetric)
+            return super().linear_solver(backend, symmetric, precision)
         if "pardiso-lu" not in self._solvers:
             from softquad._threads import configure_threads
 

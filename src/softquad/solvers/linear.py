@@ -35,6 +35,15 @@ import scipy.sparse.linalg as spla
 
 from softquad.errors import SoftquadError
 
+#: Precisions of the factorisation: "double" (float64), or "single" (a float32 factor of the
+#: float64 matrix, solves in float32: an approximate inverse, for chord steps; module docstring).
+PRECISIONS = ("double", "single")
+
+
+def check_precision(precision: str) -> None:
+    if precision not in PRECISIONS:
+        raise SoftquadError(f"factor precision must be one of {PRECISIONS}, got {precision!r}")
+
 
 class NotPositiveDefinite(SoftquadError, ArithmeticError):
     """The matrix handed to an SPD factorisation is not positive definite."""
@@ -143,8 +152,14 @@ class PardisoSPD:
 
     name = "pardiso"
 
-    def __init__(self, indptr: np.ndarray, indices: np.ndarray, upper: np.ndarray, n: int):
+    def __init__(
+        self, indptr: np.ndarray, indices: np.ndarray, upper: np.ndarray, n: int, precision: str = "double"
+    ):
         from softquad._threads import configure_threads
+
+        check_precision(precision)
+        self.precision = precision
+        self._dtype = np.float32 if precision == "single" else np.float64
 
         self.reproducibility = configure_mkl_reproducibility()
         configure_threads(n)  # MKL is loaded now, so its pool can be limited as well
@@ -158,13 +173,14 @@ class PardisoSPD:
             raise SoftquadError("PardisoSPD: 'upper' must select the entries with column >= row")
         self._ja = np.ascontiguousarray(indices[self._upper], dtype=np.int32)
         self._ia = np.searchsorted(rows[self._upper], np.arange(n + 1)).astype(np.int32)
-        self._a = np.zeros(len(self._ja))
+        self._a = np.zeros(len(self._ja), dtype=self._dtype)
         self._n = n
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
         for k, v in {1: 1, 2: 2, 4: 0, 8: 0, 10: 8, 11: 0, 13: 0, 18: -1, 19: -1, 35: 1}.items():
             self._iparm[k - 1] = v
         self._iparm[24 - 1] = 1  # two-level factorisation (class docstring)
+        self._iparm[28 - 1] = int(precision == "single")  # float32 factor, values and solves
         self._perm = np.zeros(max(n, 1), dtype=np.int32)
         self._analysed = False
         self._factored = False
@@ -176,7 +192,7 @@ class PardisoSPD:
     ) -> None:
         err = ctypes.c_int32(0)
         one = ctypes.c_int32(1)
-        dummy = np.zeros(1)
+        dummy = np.zeros(1, dtype=self._dtype)
         self._pardiso(
             self._pt.ctypes.data,
             ctypes.byref(one),
@@ -206,7 +222,10 @@ class PardisoSPD:
     def factor(self, data: np.ndarray) -> None:
         """Numeric Cholesky factorisation of the matrix with these CSR values (full pattern);
         the ordering and symbolic analysis are done on the first call only."""
-        np.take(data, self._upper, out=self._a)
+        if self.precision == "single":
+            self._a[:] = data[self._upper]
+        else:
+            np.take(data, self._upper, out=self._a)
         self._factored = False
         self.generation += 1
         if not self._analysed:
@@ -218,10 +237,10 @@ class PardisoSPD:
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         if not self._factored:
             raise SoftquadError("PardisoSPD.solve before a successful factor()")
-        b = np.asfortranarray(rhs, dtype=np.float64).reshape(self._n, -1, order="F")
+        b = np.asfortranarray(rhs, dtype=self._dtype).reshape(self._n, -1, order="F")
         x = np.zeros_like(b, order="F")
         self._call(33, b, x, nrhs=b.shape[1])
-        return np.ascontiguousarray(x).reshape(rhs.shape)
+        return np.ascontiguousarray(x, dtype=np.float64).reshape(rhs.shape)
 
     @property
     def factor_nnz(self) -> int:
@@ -249,9 +268,14 @@ class ScipyLU:
 
     name = "scipy"
 
-    def __init__(self, indptr: np.ndarray, indices: np.ndarray, upper: np.ndarray, n: int):
+    def __init__(
+        self, indptr: np.ndarray, indices: np.ndarray, upper: np.ndarray, n: int, precision: str = "double"
+    ):
         from softquad._threads import configure_threads
 
+        check_precision(precision)
+        self.precision = precision
+        self._dtype = np.float32 if precision == "single" else np.float64
         configure_threads(n)
         self._indptr, self._indices, self._n = indptr, indices, n
         self._lu: spla.SuperLU | None = None
@@ -259,7 +283,9 @@ class ScipyLU:
 
     def factor(self, data: np.ndarray) -> None:
         self.generation += 1
-        A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self._n, self._n))
+        A = sp.csc_matrix(
+            (data.astype(self._dtype, copy=False), self._indices, self._indptr), shape=(self._n, self._n)
+        )
         # A is symmetric, so its CSR arrays read as CSC describe the same matrix.
         try:
             self._lu = spla.splu(
@@ -274,10 +300,10 @@ class ScipyLU:
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         if self._lu is None:
             raise RuntimeError("ScipyLU.solve called before factor")
-        return self._lu.solve(rhs)
+        return self._lu.solve(rhs.astype(self._dtype, copy=False)).astype(np.float64, copy=False)
 
 
-def make_linear_solver(assembler, backend: str | None = None):
+def make_linear_solver(assembler, backend: str | None = None, precision: str = "double"):
     backend = backend or default_backend()
     if backend == "pardiso":
         if not pardiso_available():
@@ -290,4 +316,13 @@ def make_linear_solver(assembler, backend: str | None = None):
         cls = ScipyLU
     else:
         raise SoftquadError(f"unknown linear solver {backend!r}; use 'pardiso' or 'scipy'")
-    return cls(assembler.indptr, assembler.indices, assembler.upper, assembler.n)
+    check_precision(precision)
+    a = assembler
+    if precision == "single":  # a float32 factor, checked, float64 where it does not serve
+        from softquad.solvers.mixed_precision import CheckedSinglePrecision
+
+        def make(p: str):
+            return cls(a.indptr, a.indices, a.upper, a.n, p)
+
+        return CheckedSinglePrecision(make, a.indptr, a.indices, a.n, cls.name)
+    return cls(a.indptr, a.indices, a.upper, a.n)

@@ -61,6 +61,7 @@ from softquad.solvers.factor_policy import chord_is_poor, newton_direction
 from softquad.solvers.krylov import krylov_direction
 from softquad.solvers.line_search import is_numerical, line_search
 from softquad.solvers.quasi_newton import SecantMemory
+from softquad.solvers.rotated_factor import rotated_solve
 from softquad.solvers.status import ExitStatus
 
 __all__ = ["HESSIAN_MODES", "HOLD_ACROSS_STEPS", "NewtonOptions", "NewtonResult", "minimize"]
@@ -90,6 +91,13 @@ class NewtonOptions:
     # Secant (L-BFGS) pairs that correct the chord steps of the held factor (solvers.
     # quasi_newton; SPD case only); 0 = plain chord steps.
     secant_pairs: int = 0
+    # The precision of the factorisation (solvers.linear.PRECISIONS; SPD solvers only):
+    # "single" factors the float64 matrix in float32, half the time, as a chord matrix whose
+    # solves are accurate to about 1e-3 relative; the gradient stays float64, so the
+    # convergence test and the converged states are unchanged.
+    factor_precision: str = "double"
+    # Carry the held factor along the body's per-node rotations (solvers.rotated_factor).
+    rotate_factor: bool = False
 
 
 #: The factor held across time steps (measured in BENCHMARKS-style runs of bench_step.py,
@@ -99,7 +107,9 @@ HOLD_ACROSS_STEPS: dict[str, Any] = {
     "reuse_across_solves": True,
     "secant_pairs": 8,
     "krylov": False,
-    "contraction": 0.5,
+    "contraction": 0.7,
+    "factor_precision": "single",
+    "rotate_factor": True,
 }
 
 
@@ -166,6 +176,7 @@ def minimize(
     matrix: Callable[[np.ndarray], object] | None = None,
     held: bool | None = None,
     memory: SecantMemory | None = None,
+    rotations: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> NewtonResult:
     """Minimise (or, with non-conservative terms, solve g = 0 for) the objective from u0.
 
@@ -178,7 +189,10 @@ def minimize(
     held: whether the solver's present factorisation is an earlier Newton matrix of this
     problem that may be reused (the caller checked it); None: decided by factor_key.
     memory: the secant pairs of that factorisation (kept by the caller across solves); by
-    default a new SecantMemory(options.secant_pairs)."""
+    default a new SecantMemory(options.secant_pairs).
+    rotations(u_anchor, u): the per-node rotations (m, 9) from the configuration where the held
+    factor was made to u; with options.rotate_factor the chord steps use the rotated factor
+    (solvers.rotated_factor)."""
     opt = options or NewtonOptions()
     first_mode = opt.hessian
     if first_mode not in HESSIAN_MODES:
@@ -219,6 +233,15 @@ def minimize(
     use_secant = conservative and spd and opt.reuse_factor and mem.size > 0
     if not held:
         mem.clear()  # the pairs correct one factorisation only
+        mem.anchor = None
+    # The held factor carried along the rotations (solvers.rotated_factor): R is computed at
+    # this solve's first chord step and kept for the solve, so that the secant pairs correct
+    # one fixed inverse R P^-1 R^T; the pairs of an earlier solve, made for another R, go.
+    follow = rotations if opt.rotate_factor and spd else None
+    rotation: np.ndarray | None = None
+    rotation_due = follow is not None
+    if follow is not None:
+        mem.clear()
     # chord_ok: the held factor still serves as a chord matrix. True after each fresh
     # factorisation, False once a chord step contracts |g| by less than opt.contraction. A
     # factor left by an earlier solve starts as a PCG preconditioner where PCG is available.
@@ -245,7 +268,12 @@ def minimize(
         pcg = False
         if chord:
             t2 = time.perf_counter()
-            d = -(mem.apply(g, linear_solver.solve) if use_secant else linear_solver.solve(g))
+            base = linear_solver.solve
+            if rotation_due and follow is not None and mem.anchor is not None:
+                rotation, rotation_due = follow(mem.anchor, u), False
+            if rotation is not None:
+                base = rotated_solve(base, rotation)
+            d = -(mem.apply(g, base) if use_secant else base(g))
             res.solve_s += time.perf_counter() - t2
             slope = float(g @ d)
             if np.all(np.isfinite(d)) and (slope < 0 or not getattr(linear_solver, "spd", True)):
@@ -277,6 +305,10 @@ def minimize(
                     chord_ok = opt.reuse_factor
                     linear_solver.factor_key = factor_key if held else None
                     mem.clear()
+                    mem.anchor = u.copy() if held else None
+                    # Made here: no rotation for the rest of this solve (its iterates move
+                    # little from this one).
+                    rotation, rotation_due = None, False
             except Exception as exc:
                 if not is_numerical(exc):
                     raise

@@ -35,6 +35,9 @@ class SecantMemory:
         self.size = size
         self._pairs: deque[tuple[np.ndarray, np.ndarray, float]] = deque(maxlen=max(size, 1))
         self.skipped = 0  # pairs not stored because s . y <= 0 (or not finite)
+        # The unknowns where the factorisation these pairs correct was made (for
+        # solvers.rotated_factor); None when unknown.
+        self.anchor: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self._pairs) if self.size else 0

@@ -312,17 +312,30 @@ class System:
         X = self.rest_positions
         return float(np.linalg.norm(X.max(axis=0) - X.min(axis=0))) or 1.0
 
-    def linear_solver(self, backend: str | None = None, symmetric: bool = True):
+    @property
+    def node_rotations(self):
+        """The one-rings of the reduced nodes (system.node_rotations), built on first use;
+        None where the reduced unknowns are not whole nodes."""
+        if not hasattr(self, "_node_rotations"):
+            from softquad.system.node_rotations import NodeRotations
+
+            conn = [b.mesh.tets + self.body_offsets[b.name] for b in self.model.bodies]
+            self._node_rotations = NodeRotations.build(self.dofmap.free_dofs, conn, self.n_nodes)
+        return self._node_rotations
+
+    def linear_solver(self, backend: str | None = None, symmetric: bool = True, precision: str = "double"):
         """The sparse direct solver of this pattern (cached: its symbolic analysis is reused):
-        SPD (PARDISO or SciPy), or a general LU for unsymmetric Newton matrices."""
+        SPD (PARDISO or SciPy), or a general LU for unsymmetric Newton matrices. precision
+        "single" (SPD only): a float32 factorisation (solvers.linear.PRECISIONS)."""
         from softquad._threads import configure_threads
         from softquad.solvers.linear import default_backend, make_linear_solver
 
-        key = (backend or default_backend()) if symmetric else "general-lu"
+        name = (backend or default_backend()) if symmetric else "general-lu"
+        key = name if precision == "double" or not symmetric else f"{name}-{precision}"
         if key not in self._solvers:
             configure_threads(self.dofmap.n_reduced)
             if symmetric:
-                self._solvers[key] = make_linear_solver(self.assembler, key)
+                self._solvers[key] = make_linear_solver(self.assembler, name, precision)
             else:
                 from softquad.solvers.general_lu import GeneralLU
 
