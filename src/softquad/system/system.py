@@ -162,7 +162,12 @@ class System:
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(self.n_dofs, self.n_dofs),
         )
-        self.mass_reduced = self.assembler.csr(self.mass_data)
+        # The reduced mass for mat-vecs, without the pattern's zeros: a mass matrix couples x
+        # with x only, so 2/3 of the pattern's entries are exact zeros (the tie condenses each
+        # component alike). The products keep their bits (the same non-zeros, summed in the
+        # same order) and cost a third: paper arm 0.89 -> 0.28 ms per mat-vec (ad hoc).
+        self.mass_reduced = self.assembler.csr(self.mass_data).copy()
+        self.mass_reduced.eliminate_zeros()
 
     def _reduce_matrix_to_pattern(self, A: sp.csr_matrix) -> np.ndarray:
         """T^T A T as values in the assembler's pattern (A must fit the pattern)."""
