@@ -213,3 +213,23 @@ def test_hold_policy_without_node_rotations_gives_the_reference_states():
     assert scale > 1e-3
     assert np.abs(state.positions - ref.positions).max() <= 1e-6 * scale
     assert sum(r.factorizations for r in reps) < len(reps)
+
+
+def test_plant_sensitivities_use_a_float64_solver_under_the_hold_policy():
+    """The hold policy factors in float32, but a plant's pressure sensitivities and cavity
+    compliances (limit points) need exact solves: they get a float64 solver, and the same
+    sensitivities as a plant on the default policy."""
+    from test_speed3_hold import block_model
+
+    from softquad.plants.fem import FemPlant
+    from softquad.solvers.sensitivity import pressure_sensitivity
+
+    system = System(block_model())
+    held, default = FemPlant(system, ImplicitEuler(newton=HOLD)), FemPlant(system, ImplicitEuler())
+    assert held.integrator.solver(system).precision == "single"
+    assert not isinstance(held.exact_solver(), CheckedSinglePrecision)
+    assert default.exact_solver() is default.integrator.solver(system)
+    state, control = system.rest_state(), Control(np.array([5e3]))
+    S_held = pressure_sensitivity(system, state, control, held.exact_solver())
+    S_default = pressure_sensitivity(system, state, control, default.exact_solver())
+    assert np.abs(S_held - S_default).max() <= 1e-12 * np.abs(S_default).max()

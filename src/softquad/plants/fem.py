@@ -50,8 +50,21 @@ class FemPlant:
         )
         self.initial_state = initial_state or system.rest_state()
         self.last_report: StepReport | None = None
-        self._limit_points = LimitPointMonitor(system, self.integrator.solver(system))
+        self._limit_points = LimitPointMonitor(system, self.exact_solver())
         self.reset()
+
+    def exact_solver(self):
+        """A float64 SPD solver of the system's pattern for sensitivities and compliances, which
+        need exact solves (the integrator's may factor in float32: NewtonOptions.
+        factor_precision); the same object as the integrator's where that one is float64."""
+        if (
+            getattr(self.integrator, "newton", None) is not None
+            and self.integrator.newton.factor_precision != "double"
+        ):
+            return self.system.linear_solver(
+                getattr(self.integrator, "linear_solver_name", None), True, "double"
+            )
+        return self.integrator.solver(self.system)
 
     # ------------------------------------------------------------------ protocol
     @property
@@ -181,7 +194,7 @@ class FemArmPlant(FemPlant):
         cavities only."""
         state = state or self.state
         p = self.pressures if pressures is None else self.tiled(pressures)
-        S = pressure_sensitivity(self.system, state, Control(p), self.integrator.solver(self.system))
+        S = pressure_sensitivity(self.system, state, Control(p), self.exact_solver())
         if S is None:
             return None
         P = self.system.probes
