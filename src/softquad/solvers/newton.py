@@ -240,7 +240,6 @@ def minimize(
     follow = rotations if opt.rotate_factor and spd else None
     rotation: np.ndarray | None = None
     rotation_due = follow is not None
-    prev_poor_flag = False
     if follow is not None:
         mem.clear()
     # chord_ok: the held factor still serves as a chord matrix. True after each fresh
@@ -369,15 +368,7 @@ def minimize(
         res.assembly_s += time.perf_counter() - t3
         if use_secant and held:
             res.secant_pairs += mem.push(alpha * d, g - g_old)
-        import os
-        _two = os.environ.get("SQ_TWO")
-        _poor = chord and chord_is_poor(gnorm, float(np.linalg.norm(g)), opt)
-        if _two == "mean" and chord and len(res.history) >= 2 and res.reused >= 2:
-            _poor = not float(np.linalg.norm(g)) <= opt.contraction**2 * res.history[-2]
-        elif _two == "row":
-            _prev, prev_poor_flag = prev_poor_flag, _poor
-            _poor = _poor and _prev
-        if _poor:
+        if chord and chord_is_poor(gnorm, float(np.linalg.norm(g)), opt):
             chord_ok = False  # a poor chord matrix here: PCG with it, or a fresh factorisation
         if alpha * float(np.abs(d).max(initial=0.0)) <= opt.xtol * length_scale:
             # The update is at the round-off level of the coordinates: the residual cannot
