@@ -47,3 +47,13 @@ def test_held_factor_states_agree_with_the_default_to_the_tolerance():
     scale = np.abs(ref).max()
     assert np.abs(held - ref).max() <= 1e-6 * scale, np.abs(held - ref).max() / scale
     assert f_held < f_ref, (f_held, f_ref)
+
+
+def test_factor_precision_option_reaches_the_plant():
+    args = build_parser().parse_args(["run", "periodic", "--level", "tiny", "--factor-precision", "double"])
+    assert _config(args).factor_precision == "double"
+    assert build_arm_plant(_config(args)).integrator.newton.factor_precision == "double"
+    default = _config(build_parser().parse_args(["run", "periodic", "--level", "tiny"]))
+    assert build_arm_plant(default).integrator.newton.factor_precision == "single"
+    with pytest.raises(SceneError, match="factor_precision"):
+        ExperimentConfig(factor_precision="half")

@@ -163,6 +163,14 @@ def _experiment_args(p: argparse.ArgumentParser, reproduce: bool = False) -> Non
         "acceleration predictor): faster, same convergence test; states agree with the default "
         "to the Newton tolerance, not bit for bit",
     )
+    p.add_argument(
+        "--factor-precision",
+        choices=("single", "double"),
+        dest="factor_precision",
+        help="FEM: precision of the Newton factorisations: single (float32 factors, checked, "
+        "float64 where they do not serve; faster) or double; the convergence test is the same "
+        f"({d.factor_precision})",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.add_argument(
         "--force",
@@ -179,6 +187,7 @@ _CONFIG_ARGS = (
     "conforming",
     "linear_solver",
     "hold_factor",
+    "factor_precision",
     "pa_per_value",
     "periodic_periods",
     "periodic_dt_s",

@@ -50,13 +50,15 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
         from softquad.plants.rom import RomArmPlant
 
         return RomArmPlant(scene, rom_folder(config, show_progress))
-    integrator = None
+    precision = {"factor_precision": config.factor_precision}
     if config.hold_factor:
         integrator = ImplicitEuler(
-            newton=NewtonOptions(**HOLD_ACROSS_STEPS),
+            newton=NewtonOptions(**{**HOLD_ACROSS_STEPS, **precision}),
             linear_solver=config.linear_solver,
             predictor="acceleration",
         )
+    else:
+        integrator = ImplicitEuler(newton=NewtonOptions(**precision), linear_solver=config.linear_solver)
     return FemArmPlant(scene, integrator=integrator, linear_solver=config.linear_solver)
 
 

@@ -40,6 +40,12 @@ class ExperimentConfig:
     # Newton tolerance only, and a resumed run repeats an uninterrupted one to that tolerance,
     # not bit for bit.
     hold_factor: bool = False
+    # FEM plant: the precision of the Newton factorisations (NewtonOptions.factor_precision).
+    # "single": float32 factors as chord matrices, checked, float64 where they do not serve
+    # (solvers.mixed_precision); the gradient and the convergence test stay float64, so the
+    # states agree with "double"'s to the Newton tolerance. bench_step.py, paper arm, one
+    # factorisation per step: 213 -> 161 ms per step (BENCHMARKS.md, session 8).
+    factor_precision: str = "single"
     # Pressure scale: Pa per SOFA scene pressure value. None: calibrate it so that the periodic
     # experiment's maximum |dY| is the paper's 5 cm (the geometry is not published).
     pa_per_value: float | None = None
@@ -91,6 +97,8 @@ class ExperimentConfig:
             bad("rom", "is a reduced model folder, which only the reduced plant uses: add --plant rom")
         if self.rom is not None:
             object.__setattr__(self, "rom", str(self.rom))
+        if self.factor_precision not in ("single", "double"):
+            bad("factor_precision", "must be 'single' (float32 factors, checked) or 'double'")
         if self.hold_factor and self.plant != "fem":
             bad(
                 "hold_factor",
