@@ -47,6 +47,8 @@ POLICIES = {
     "across-secant": {"reuse_across_solves": True, "secant_pairs": 8},
     "across-secant-chord": {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False},
     "hold": HOLD_ACROSS_STEPS,  # the tuned one (solvers.newton); use with --predictor acceleration
+    # HOLD_ACROSS_STEPS as session 7 left it: float64 factor, not rotated, contraction 0.5
+    "hold7": {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False, "contraction": 0.5},
 }
 
 

@@ -185,8 +185,11 @@ def test_four_arms_are_rotated_copies_of_the_single_arm():
     own frame every arm deforms exactly as the single arm (up to round-off from the rotation and
     the solver's convergence tolerance)."""
     p = np.array([6e3, 12e3, 3e3, 9e3])
-    one = build_arm_plant(ExperimentConfig(level="tiny"))
-    four = build_arm_plant(ExperimentConfig(level="tiny", n_arms=4))
+    # float64 factors: Newton's last steps are then quadratic and end far below the tolerance,
+    # so the arms agree at round-off; float32 chord steps (the default) stop just below it,
+    # which leaves them 2e-8 apart (the tolerance is 1e-7 of the forces).
+    one = build_arm_plant(ExperimentConfig(level="tiny", factor_precision="double"))
+    four = build_arm_plant(ExperimentConfig(level="tiny", n_arms=4, factor_precision="double"))
     d1 = one.tip_displacements(one.equilibrium(p, load_steps=2))
     d4 = four.tip_displacements(four.equilibrium(p, load_steps=2))
     assert d1.shape == (1, 3) and d4.shape == (4, 3)

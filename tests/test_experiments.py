@@ -219,8 +219,12 @@ def test_resume_after_interruption_matches_uninterrupted_run(tmp_path, monkeypat
     assert np.all(np.diff(t) > 0)  # strictly increasing: no duplicated rows
     assert len(t) == len(ref_csv["time_s"]) == 11
     np.testing.assert_allclose(t, ref_csv["time_s"])
-    for c in ("tip_dx_m", "tip_dy_m", "tip_dz_m"):
-        np.testing.assert_allclose(d[c], ref_csv[c], rtol=1e-9, atol=1e-15)
+    # Bit for bit, with the factorisation held across steps (the FEM default): the plant
+    # restarts its Newton history at every checkpoint (FemPlant.restart_point), as the resumed
+    # run does from its checkpoint.
+    assert PERIODIC_CFG.holds_factor
+    for c in ("tip_dx_m", "tip_dy_m", "tip_dz_m", "V1_m3", "newton_iterations", "factorizations"):
+        np.testing.assert_array_equal(d[c], ref_csv[c])
     a = np.array(res["periodic"]["initial_tip_displacement_m"])
     np.testing.assert_allclose(a, ref["periodic"]["initial_tip_displacement_m"], rtol=1e-9)
     assert res["periodic"]["max_abs_dy_m"] == pytest.approx(ref["periodic"]["max_abs_dy_m"], rel=1e-9)

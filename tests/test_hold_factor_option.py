@@ -1,4 +1,5 @@
-"""`--hold-factor`: the experiments' FEM plant with the Newton factorisation held across steps.
+"""`--hold-factor` (the default) / `--no-hold-factor`: the experiments' FEM plant with the
+Newton factorisation held across steps, or a fresh one at every step.
 
 The solver side (refresh rule, invalidation, secant memory) is tested in test_speed3_hold.py;
 here: the option reaches the plant, and the plant's states agree with the default policy's to
@@ -22,8 +23,14 @@ def test_the_flag_reaches_the_config_and_the_plant():
     assert config.hold_factor
     plant = build_arm_plant(config)
     assert plant.integrator.newton.reuse_across_solves and plant.integrator.predictor == "acceleration"
+    # The FEM plant's default since session 8; --no-hold-factor gives a factorisation per step.
     default = build_arm_plant(_config(build_parser().parse_args(["run", "periodic", "--level", "tiny"])))
-    assert not default.integrator.newton.reuse_across_solves and default.integrator.predictor == "velocity"
+    assert default.integrator.newton.reuse_across_solves and default.integrator.predictor == "acceleration"
+    args = build_parser().parse_args(["run", "periodic", "--level", "tiny", "--no-hold-factor"])
+    assert _config(args).hold_factor is False and not _config(args).holds_factor
+    per_step = build_arm_plant(_config(args))
+    assert not per_step.integrator.newton.reuse_across_solves and per_step.integrator.predictor == "velocity"
+    assert not ExperimentConfig(plant="rom").holds_factor  # the reduced plant has no factorisation
 
 
 def test_the_reduced_plant_refuses_it():

@@ -159,9 +159,17 @@ def _experiment_args(p: argparse.ArgumentParser, reproduce: bool = False) -> Non
         action="store_true",
         dest="hold_factor",
         default=None,
-        help="FEM: keep the Newton factorisation across time steps (secant-corrected chord steps, "
-        "acceleration predictor): faster, same convergence test; states agree with the default "
-        "to the Newton tolerance, not bit for bit",
+        help="FEM: keep the Newton factorisation across time steps (secant-corrected chord steps "
+        "with the factor carried along the node rotations, acceleration predictor); the default "
+        "for the FEM plant",
+    )
+    p.add_argument(
+        "--no-hold-factor",
+        action="store_false",
+        dest="hold_factor",
+        default=None,
+        help="FEM: a fresh Newton factorisation at every time step instead (slower; the states "
+        "agree with the held factor's to the Newton tolerance)",
     )
     p.add_argument(
         "--factor-precision",

@@ -51,7 +51,7 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
 
         return RomArmPlant(scene, rom_folder(config, show_progress))
     precision = {"factor_precision": config.factor_precision}
-    if config.hold_factor:
+    if config.holds_factor:
         integrator = ImplicitEuler(
             newton=NewtonOptions(**{**HOLD_ACROSS_STEPS, **precision}),
             linear_solver=config.linear_solver,

@@ -35,11 +35,14 @@ class ExperimentConfig:
     rom_check: bool = True
     linear_solver: str | None = None  # pardiso | scipy (None: best available)
     # FEM plant: hold the Newton factorisation across implicit Euler steps, with secant-corrected
-    # chord steps and the acceleration predictor (solvers.newton.HOLD_ACROSS_STEPS; 13-22 % less
-    # CPU per step, measured). Off by default: the states agree with the default policy's to the
-    # Newton tolerance only, and a resumed run repeats an uninterrupted one to that tolerance,
-    # not bit for bit.
-    hold_factor: bool = False
+    # chord steps, the held factor carried along the node rotations and the acceleration
+    # predictor (solvers.newton.HOLD_ACROSS_STEPS). None (the default): on for the FEM plant,
+    # off for the reduced one, which has no factorisation. The states agree with those of a
+    # factorisation per step (False) to the Newton tolerance; a run resumed from a checkpoint
+    # repeats the uninterrupted one bit for bit, because the plant restarts its Newton history
+    # at every checkpoint (FemPlant.restart_point). bench_step.py, paper arm: 95 ms per step
+    # against 161 (BENCHMARKS.md, session 8).
+    hold_factor: bool | None = None
     # FEM plant: the precision of the Newton factorisations (NewtonOptions.factor_precision).
     # "single": float32 factors as chord matrices, checked, float64 where they do not serve
     # (solvers.mixed_precision); the gradient and the convergence test stay float64, so the
@@ -137,6 +140,11 @@ class ExperimentConfig:
                 f"quadrants {list(self.quadrants)}: use --pi-reference {first}, or add "
                 f"{self.pi_reference!r} to --quadrants"
             )
+
+    @property
+    def holds_factor(self) -> bool:
+        """Whether the FEM plant holds its factorisation across steps (hold_factor, resolved)."""
+        return self.plant == "fem" if self.hold_factor is None else bool(self.hold_factor)
 
     @classmethod
     def for_reproduce(cls, **changes) -> ExperimentConfig:

@@ -65,7 +65,7 @@ def pi_reference_stage(
     if not spath.exists():
         t = time.perf_counter()
         rcfg = reference_config(config, params.dt_s)
-        if config.plant == "fem" and config.hold_factor:
+        if config.plant == "fem" and config.holds_factor:
             rplant, rgrav = plant, gstate  # the run's FEM plant is the reference's already
         else:
             rplant = build_arm_plant(rcfg, show_progress=not quiet)

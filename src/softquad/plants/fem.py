@@ -105,6 +105,19 @@ class FemPlant:
             "pressures": self.pressures.copy(),
         }
 
+    def restart_point(self) -> None:
+        """A checkpoint of this plant was written: go on as a plant restored from it would, so
+        that a run resumed from the checkpoint repeats the uninterrupted one bit for bit. The
+        integrator forgets what it held from the last step (a factorisation held across steps,
+        the acceleration predictor's history: integrators.implicit_euler), and a float32
+        factorisation's fallback count starts again (solvers.mixed_precision)."""
+        forget = getattr(self.integrator, "forget", None)
+        if forget is not None:
+            forget()
+        solver = self.integrator.solver(self.system) if hasattr(self.integrator, "solver") else None
+        if hasattr(solver, "failures"):
+            solver.failures = 0
+
     def restore_state(self, saved: dict) -> None:
         self.state = State(
             np.array(saved["positions"], float), np.array(saved["velocities"], float), float(saved["time"])

@@ -80,6 +80,10 @@ class QuasiStaticArmPlant:
         s.update(since=self._since, qs_time=self._time, qs_pressures=self._pressures.copy())
         return s
 
+    def restart_point(self) -> None:
+        """A checkpoint was written (FemPlant.restart_point)."""
+        self.fem.restart_point()
+
     def restore_state(self, saved: dict) -> None:
         self.fem.restore_state(saved)
         self._refresh()

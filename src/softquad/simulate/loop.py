@@ -170,6 +170,9 @@ def simulate(
             stopped = stop is not None and stop(rec)
             if checkpoint is not None and (checkpoint.due(k + 1) or stopped or rec.last):
                 checkpoint.save(k + 1, plant, controller, stop)
+                restart = getattr(plant, "restart_point", None)
+                if restart is not None:  # go on as a run resumed from here would (bit for bit)
+                    restart()
             if progress is not None:
                 progress.update(1)
             if stopped:

@@ -41,7 +41,11 @@ tolerance level): the caller vouches for the held factor with held= (ImplicitEul
 when a step continues its own last one; integrators.implicit_euler). With secant_pairs > 0 the
 chord steps are corrected by L-BFGS pairs of the iterates (solvers.quasi_newton), which turns
 the linear convergence of a stale factor into a faster one (solvers.factor_policy has the
-refresh rule). HOLD_ACROSS_STEPS is the measured combination. With the follower load's
+refresh rule). With rotate_factor the chord matrix is the held factor carried along the body's
+per-node rotations since it was made (solvers.rotated_factor), and with factor_precision
+"single" it is a float32 factorisation (solvers.mixed_precision); both change only the chord
+steps, never the gradient or the test. HOLD_ACROSS_STEPS is the measured combination. With the
+follower load's
 unsymmetric Jacobian there is no PCG and no secant correction: chord steps and refactorisation.
 The trial point of the full step alpha = 1 is evaluated with its gradient at once, so an
 accepted full step costs one evaluation (the same values as an energy and then a gradient
@@ -100,9 +104,11 @@ class NewtonOptions:
     rotate_factor: bool = False
 
 
-#: The factor held across time steps (measured in BENCHMARKS-style runs of bench_step.py,
-#: policy "hold"): secant-corrected chord steps, a refactorisation when one contracts |g| by
-#: less than a half, no PCG. Use with ImplicitEuler(predictor="acceleration").
+#: The factor held across time steps (measured with bench_step.py, policy "hold"; BENCHMARKS.md,
+#: session 8): secant-corrected chord steps with the float32 factor carried along the node
+#: rotations, a refactorisation when one contracts |g| by less than 0.7, no PCG. Use with
+#: ImplicitEuler(predictor="acceleration"). On the paper arm, 20 steps: 196 ms per step without
+#: the rotation and in float64 (contraction 0.5), 113 with both, 95 with the compact mass.
 HOLD_ACROSS_STEPS: dict[str, Any] = {
     "reuse_across_solves": True,
     "secant_pairs": 8,
