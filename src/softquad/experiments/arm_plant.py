@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,7 +50,7 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
         from softquad.plants.rom import RomArmPlant
 
         return RomArmPlant(scene, rom_folder(config, show_progress))
-    precision = {"factor_precision": config.factor_precision}
+    precision: dict[str, Any] = {"factor_precision": config.factor_precision}
     if config.holds_factor:
         integrator = ImplicitEuler(
             newton=NewtonOptions(**{**HOLD_ACROSS_STEPS, **precision}),
@@ -58,7 +58,9 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
             predictor="acceleration",
         )
     else:
-        integrator = ImplicitEuler(newton=NewtonOptions(**precision), linear_solver=config.linear_solver)
+        integrator = ImplicitEuler(
+            newton=NewtonOptions(factor_precision=config.factor_precision), linear_solver=config.linear_solver
+        )
     return FemArmPlant(scene, integrator=integrator, linear_solver=config.linear_solver)
 
 

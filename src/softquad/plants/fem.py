@@ -115,7 +115,7 @@ class FemPlant:
         if forget is not None:
             forget()
         solver = self.integrator.solver(self.system) if hasattr(self.integrator, "solver") else None
-        if hasattr(solver, "failures"):
+        if solver is not None and hasattr(solver, "failures"):
             solver.failures = 0
 
     def restore_state(self, saved: dict) -> None:
