@@ -32,7 +32,7 @@ import sys
 import time
 from typing import Any
 
-from softquad.solvers.newton import HOLD_ACROSS_STEPS
+from softquad.solvers.newton import HOLD_ACROSS_STEPS, NewtonOptions
 
 CASES = {"coarse": "coarse", "paper": "paper"}
 #: Newton factor policies (NewtonOptions fields); "default" is NewtonOptions() as it stands.
@@ -46,6 +46,7 @@ POLICIES = {
     "secant": {"secant_pairs": 8},  # chord steps corrected by L-BFGS pairs (solvers.quasi_newton)
     "across-secant": {"reuse_across_solves": True, "secant_pairs": 8},
     "across-secant-chord": {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False},
+    "per-step": {"factor_precision": "single"},  # what `softquad run --no-hold-factor` uses
     "hold": HOLD_ACROSS_STEPS,  # the tuned one (solvers.newton); use with --predictor acceleration
     # HOLD_ACROSS_STEPS as session 7 left it: float64 factor, not rotated, contraction 0.5
     "hold7": {"reuse_across_solves": True, "secant_pairs": 8, "krylov": False, "contraction": 0.5},
@@ -64,7 +65,6 @@ def run_case(
     overrides: dict | None = None,
     history: bool = False,
 ) -> dict:
-    import dataclasses
 
     import numpy as np
 
@@ -88,7 +88,9 @@ def run_case(
     plant = build_arm_plant(ExperimentConfig(level=level, linear_solver=solver, order=order))
     setup = time.perf_counter() - t0
     integrator: Any = plant.integrator
-    integrator.newton = dataclasses.replace(integrator.newton, **{**POLICIES[policy], **(overrides or {})})
+    # The policy over NewtonOptions' defaults (not over the plant's own, which holds the
+    # factor since session 8): "default" is NewtonOptions() as it stands.
+    integrator.newton = NewtonOptions(**{**POLICIES[policy], **(overrides or {})})
     integrator.predictor = predictor
     p = np.array([0.0, 20e3, 0.0, 20e3])
     plant.reset(plant.equilibrium(p, load_steps=2))

@@ -195,6 +195,9 @@ def test_a_step_that_does_not_continue_the_last_one_factors_afresh(block):
     s1, _ = integ.step(block, block.rest_state(), pressure(0, 4), 0.01)
     s2, r2 = integ.step(block, s1, pressure(1, 4), 0.01)
     assert r2.factorizations == 0  # it continued with the held factor
+    # A dt that differs in its last bits, as a schedule's t(k+1) - t(k) do: held too.
+    s2, r2b = integ.step(block, s2, pressure(1, 4), 0.010000000000000009)
+    assert r2b.factorizations == 0
     # A restored copy of s2 (what plants' restore_state makes): fresh, and the same bits as a
     # fresh integrator from that state.
     copy = State(s2.positions.copy(), s2.velocities.copy(), s2.time)

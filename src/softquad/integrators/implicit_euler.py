@@ -28,6 +28,7 @@ tolerance, not to the bit):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,19 @@ def rayleigh_damping_term(system: System, state: State, u0, h: float) -> Rayleig
         K = system.evaluate_at(state.positions, 2, "projected", terms=elastic).H
         C = C + m.rayleigh_stiffness * K
     return RayleighDampingTerm(system.assembler.csr(C), C, u0, h)
+
+
+def _same_key(held: tuple, now: tuple) -> bool:
+    """Whether a factorisation made for (dt, Hessian mode) `held` serves a step of `now`. The
+    dt compare with a relative tolerance of 1e-9: a schedule's steps t(k+1) - t(k) differ from
+    each other in the last bits (0.01 and 0.010000000000000009), which changes M / dt^2 at
+    round-off only, and an exact compare refactored at every such step (ad hoc: the coarse tet4
+    CLI run took 0.57 factorisations per step, 1.14 Newton iterations)."""
+    return (
+        len(held) == len(now) == 2
+        and held[1] == now[1]
+        and math.isclose(held[0], now[0], rel_tol=1e-9, abs_tol=0.0)
+    )
 
 
 @dataclass
@@ -119,7 +133,7 @@ class ImplicitEuler(NewtonIntegrator):
             and last.solver is solver
             and last.generation is not None
             and getattr(solver, "generation", None) == last.generation
-            and last.key == key
+            and _same_key(last.key, key)
         )
         memory = last.memory if held and last is not None and last.memory is not None else None
         if memory is None:
