@@ -40,8 +40,8 @@ class ExperimentConfig:
     # off for the reduced one, which has no factorisation. The states agree with those of a
     # factorisation per step (False) to the Newton tolerance; a run resumed from a checkpoint
     # repeats the uninterrupted one bit for bit, because the plant restarts its Newton history
-    # at every checkpoint (FemPlant.restart_point). bench_step.py, paper arm: 95 ms per step
-    # against 161 (BENCHMARKS.md, session 8).
+    # at every checkpoint (FemPlant.restart_point). bench_step.py, paper arm: 95-106 ms per
+    # step against 161-177 (BENCHMARKS.md, session 8).
     hold_factor: bool | None = None
     # FEM plant: the precision of the Newton factorisations (NewtonOptions.factor_precision).
     # "single": float32 factors as chord matrices, checked, float64 where they do not serve
