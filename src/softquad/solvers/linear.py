@@ -148,6 +148,10 @@ class PardisoSPD:
     faster on 3D Laplacians from 64 to 8000 unknowns too, and deterministic run to run under
     CNR. (24 = 10, the "improved" two-level variant, crashed MKL 2026.2 on the coarse tet10
     matrix.) PARDISO does not report the Mflop in the two-level mode (factor_mflop = -1).
+    precision "single": 28 = 1, the values, right-hand sides and solutions in float32 (the
+    matrix is rounded on the way in, the solution widened on the way out); an approximate
+    inverse for chord steps, checked by solvers.mixed_precision, which is what
+    make_linear_solver(..., "single") returns.
     """
 
     name = "pardiso"

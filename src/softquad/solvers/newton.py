@@ -98,7 +98,7 @@ class NewtonOptions:
     # The precision of the factorisation (solvers.linear.PRECISIONS; SPD solvers only):
     # "single" factors the float64 matrix in float32, half the time, as a chord matrix whose
     # solves are accurate to about 1e-3 relative; the gradient stays float64, so the
-    # convergence test and the converged states are unchanged.
+    # convergence test is unchanged and the converged states agree to the tolerance.
     factor_precision: str = "double"
     # Carry the held factor along the body's per-node rotations (solvers.rotated_factor).
     rotate_factor: bool = False
