@@ -65,7 +65,6 @@ def run_case(
     overrides: dict | None = None,
     history: bool = False,
 ) -> dict:
-
     import numpy as np
 
     from softquad.experiments.arm_plant import build_arm_plant

@@ -129,7 +129,7 @@ class FakeSingle:
     """A float32 solver that fails: raises (not positive definite) or solves badly."""
 
     def __init__(self, mode: str):
-        self.mode, self.calls, self._inv = mode, 0, None
+        self.mode, self.calls = mode, 0
 
     def factor(self, data):
         self.calls += 1

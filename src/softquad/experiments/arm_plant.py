@@ -50,17 +50,16 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
         from softquad.plants.rom import RomArmPlant
 
         return RomArmPlant(scene, rom_folder(config, show_progress))
-    precision: dict[str, Any] = {"factor_precision": config.factor_precision}
-    if config.holds_factor:
-        integrator = ImplicitEuler(
-            newton=NewtonOptions(**{**HOLD_ACROSS_STEPS, **precision}),
-            linear_solver=config.linear_solver,
-            predictor="acceleration",
-        )
-    else:
-        integrator = ImplicitEuler(
-            newton=NewtonOptions(factor_precision=config.factor_precision), linear_solver=config.linear_solver
-        )
+    hold = config.holds_factor
+    policy: dict[str, Any] = {
+        **(HOLD_ACROSS_STEPS if hold else {}),
+        "factor_precision": config.factor_precision,
+    }
+    integrator = ImplicitEuler(
+        newton=NewtonOptions(**policy),
+        linear_solver=config.linear_solver,
+        predictor="acceleration" if hold else "velocity",
+    )
     return FemArmPlant(scene, integrator=integrator, linear_solver=config.linear_solver)
 
 

@@ -47,7 +47,8 @@ class ExperimentConfig:
     # "single": float32 factors as chord matrices, checked, float64 where they do not serve
     # (solvers.mixed_precision); the gradient and the convergence test stay float64, so the
     # states agree with "double"'s to the Newton tolerance. bench_step.py, paper arm, one
-    # factorisation per step: 213 -> 161 ms per step (BENCHMARKS.md, session 8).
+    # factorisation per step: 213-243 -> 161-177 ms per step (bench_step.py --policy default
+    # against per-step; BENCHMARKS.md, session 8).
     factor_precision: str = "single"
     # Pressure scale: Pa per SOFA scene pressure value. None: calibrate it so that the periodic
     # experiment's maximum |dY| is the paper's 5 cm (the geometry is not published).

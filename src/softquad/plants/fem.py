@@ -54,17 +54,11 @@ class FemPlant:
         self.reset()
 
     def exact_solver(self):
-        """A float64 SPD solver of the system's pattern for sensitivities and compliances, which
-        need exact solves (the integrator's may factor in float32: NewtonOptions.
-        factor_precision); the same object as the integrator's where that one is float64."""
-        if (
-            getattr(self.integrator, "newton", None) is not None
-            and self.integrator.newton.factor_precision != "double"
-        ):
-            return self.system.linear_solver(
-                getattr(self.integrator, "linear_solver_name", None), True, "double"
-            )
-        return self.integrator.solver(self.system)
+        """The float64 SPD solver of the system's pattern, for sensitivities and compliances,
+        which need exact solves (the integrator's may factor in float32: NewtonOptions.
+        factor_precision). The System caches solvers by backend and precision, so where the
+        integrator factors in float64 this is its own solver."""
+        return self.system.linear_solver(getattr(self.integrator, "linear_solver_name", None))
 
     # ------------------------------------------------------------------ protocol
     @property
@@ -115,8 +109,9 @@ class FemPlant:
         if forget is not None:
             forget()
         solver = self.integrator.solver(self.system) if hasattr(self.integrator, "solver") else None
-        if solver is not None and hasattr(solver, "failures"):
-            solver.failures = 0
+        reset = getattr(solver, "reset_fallbacks", None)
+        if reset is not None:
+            reset()
 
     def restore_state(self, saved: dict) -> None:
         self.state = State(

@@ -28,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 import scipy.sparse as sp
 
+from softquad.errors import SoftquadError
 from softquad.solvers.linear import NotPositiveDefinite
 
 __all__ = ["MAX_FAILURES", "MAX_RESIDUAL", "CheckedSinglePrecision"]
@@ -88,10 +89,13 @@ class CheckedSinglePrecision:
         self._double.factor(data)  # type: ignore[attr-defined]
         self._active = self._double
 
+    def reset_fallbacks(self) -> None:
+        """Try float32 again from the next factorisation on, as a new solver would (a restart
+        point: FemPlant.restart_point)."""
+        self.failures = 0
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         if self._active is None:
-            from softquad.errors import SoftquadError
-
             raise SoftquadError("CheckedSinglePrecision.solve before a successful factor()")
         return self._active.solve(rhs)  # type: ignore[attr-defined]
 
