@@ -77,7 +77,10 @@ point = [50.0, 5.0, 5.0]
     return path
 
 
-DYNAMIC = 'kind = "dynamic"\ndt = 0.005\nduration = 0.06\noutput_every = 2\nrayleigh_mass = 2.0'
+DYNAMIC = (
+    'kind = "dynamic"\ndt = 0.005\nduration = 0.06\noutput_every = 2\ncheckpoint_every = 2\n'
+    "rayleigh_mass = 2.0"
+)
 
 
 def _files(d: Path) -> dict[str, bytes]:

@@ -218,14 +218,15 @@ def test_hold_policy_without_node_rotations_gives_the_reference_states():
 def test_plant_sensitivities_use_a_float64_solver_under_the_hold_policy():
     """The hold policy factors in float32, but a plant's pressure sensitivities and cavity
     compliances (limit points) need exact solves: they get a float64 solver, and the same
-    sensitivities as a plant on the default policy."""
+    sensitivities as a plant on the float64 per-step policy (NewtonOptions())."""
     from test_speed3_hold import block_model
 
     from softquad.plants.fem import FemPlant
     from softquad.solvers.sensitivity import pressure_sensitivity
 
     system = System(block_model())
-    held, default = FemPlant(system, ImplicitEuler(newton=HOLD)), FemPlant(system, ImplicitEuler())
+    held = FemPlant(system, ImplicitEuler(newton=HOLD))
+    default = FemPlant(system, ImplicitEuler(newton=NewtonOptions()))
     assert held.integrator.solver(system).precision == "single"
     assert not isinstance(held.exact_solver(), CheckedSinglePrecision)
     assert default.exact_solver() is default.integrator.solver(system)

@@ -294,6 +294,30 @@ BAD = [
         ["solve.load_steps", "only to kind = 'static'"],
     ),
     (
+        "hold-factor-sofa",
+        'kind = "static"\nload_steps = 2',
+        DYNAMIC.replace("implicit_euler", "sofa") + "\nhold_factor = true",
+        ["solve.hold_factor", "only to integrator = 'implicit_euler'"],
+    ),
+    (
+        "hold-factor-type",
+        'kind = "static"\nload_steps = 2',
+        DYNAMIC + '\nhold_factor = "yes"',
+        ["solve.hold_factor", "true or false"],
+    ),
+    (
+        "checkpoint-every",
+        'kind = "static"\nload_steps = 2',
+        DYNAMIC + "\ncheckpoint_every = 0",
+        ["solve.checkpoint_every", ">= 1"],
+    ),
+    (
+        "checkpoint-every-static",
+        "load_steps = 2",
+        "load_steps = 2\ncheckpoint_every = 5",
+        ["solve.checkpoint_every", "only to kind = 'dynamic'"],
+    ),
+    (
         "duplicate-probe",
         "point = [100.0, 10.0, 10.0]",
         'point = [100.0, 10.0, 10.0]\n[[probe]]\nname = "tip"\npoint = [50.0, 10.0, 3.0]',

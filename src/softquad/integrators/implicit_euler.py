@@ -4,9 +4,15 @@
 Stationarity gives M (v1 - v0)/h = f(x1) - C v1: backward Euler, solved to tolerance. Loads are
 taken at the end of the step (the control given is the one at t + h).
 
-Across steps (issue 11), both opt-in because a step then depends on the steps before it (at
-the Newton tolerance; a run resumed from a checkpoint agrees with an uninterrupted one to that
-tolerance, not to the bit):
+Across steps (issue 11). ImplicitEuler() holds the factorisation from step to step by default
+(newton=None means NewtonOptions(**HOLD_ACROSS_STEPS), solvers.newton): on a 25.6k-tet block
+with a cavity (benchmarks/bench_block.py) a step took 70 ms against 226 ms with NewtonOptions(),
+one factorisation per step. Pass newton=NewtonOptions() for the per-step policy, under which a
+step is a function of its inputs alone. With the held factor a step depends on the steps before
+it at the Newton tolerance: the same run repeats bit for bit, and a run resumed from a
+checkpoint repeats the uninterrupted one bit for bit only where the loop makes the plant forget
+what it held at each checkpoint (softquad.simulate calls FemPlant.restart_point, which calls
+forget()). The parts:
   NewtonOptions.reuse_across_solves: the factorisation (and the secant pairs) the previous step
       left is the chord matrix / PCG preconditioner of this one. It is reused only when this
       step continues from the very State object the integrator returned last, on the same
@@ -15,15 +21,19 @@ tolerance, not to the bit):
       factorisation, a dt change, a failed step) gets a fresh factorisation, so a restored run
       repeats a fresh integrator's run from that state bit for bit. Within the step the
       Newton factor policy decides when to refactor (solvers.newton "Fewer factorisations").
-  predictor: the first Newton iterate. "velocity" (default): x0 + h v0, the inertia term's own
+  predictor: the first Newton iterate. "velocity": x0 + h v0, the inertia term's own
       predicted position. "acceleration": x0 + h (2 v0 - v_prev), constant acceleration from
       the previous step (v_prev its start velocity), when the step continues from the last one
-      as above, else "velocity". "previous": x0. The minimiser (and so the converged state, to
-      the tolerance) does not depend on the predictor; only the iteration count does. Measured
-      (bench_step.py, coarse arm, one factorisation per step): "acceleration" cuts the Newton
-      iterations from 4.80 to 3.45 per step (initial |g| 2.6e6 -> 6.9e5 tolerances);
-      "previous" starts at a smaller |g| (3.3e5) but needs 5.0. On the paper arm it did not
-      help (5.17 -> 5.83).
+      as above, else "velocity". "previous": x0. None (the default): "acceleration" when the
+      options hold the factor across steps, else "velocity" (the pairings measured). Where the
+      extrapolated iterate cannot be evaluated (an element inverted by a sudden change of
+      motion), the step starts again from x0 + h v0. The minimiser (and so the converged
+      state, to the tolerance) does not depend on the predictor; only the iteration count
+      does. Measured (bench_step.py, coarse arm, one factorisation per step): "acceleration"
+      cuts the Newton iterations from 4.80 to 3.45 per step (initial |g| 2.6e6 -> 6.9e5
+      tolerances); "previous" starts at a smaller |g| (3.3e5) but needs 5.0. On the paper arm
+      it did not help with one factorisation per step (5.17 -> 5.83); with the held factor it
+      is the measured pairing (HOLD_ACROSS_STEPS).
 """
 
 from __future__ import annotations
@@ -38,8 +48,9 @@ from softquad.model.state import Control, State
 from softquad.physics.elasticity import ElasticityTerm
 from softquad.physics.inertia import InertiaTerm, RayleighDampingTerm
 from softquad.physics.term import Term, TermInputs
-from softquad.solvers.newton import NewtonOptions
+from softquad.solvers.newton import HOLD_ACROSS_STEPS, NewtonOptions
 from softquad.solvers.quasi_newton import SecantMemory
+from softquad.solvers.status import ExitStatus
 from softquad.system.system import System
 
 __all__ = ["PREDICTORS", "ImplicitEuler", "rayleigh_damping_term"]
@@ -73,6 +84,16 @@ def _same_key(held: tuple, now: tuple) -> bool:
     )
 
 
+def _unusable_start(r) -> bool:
+    """The Newton solve failed at its first iterate, which could not be evaluated (an inverted
+    element or a non-finite energy), before any factorisation."""
+    return (
+        r.iterations == 0
+        and r.factorizations == 0
+        and r.status in (ExitStatus.NON_FINITE, ExitStatus.INVERTED_ELEMENT)
+    )
+
+
 @dataclass
 class _LastStep:
     """What the integrator remembers of its last converged step (module docstring)."""
@@ -91,9 +112,12 @@ class ImplicitEuler(NewtonIntegrator):
         newton: NewtonOptions | None = None,
         linear_solver: str | None = None,
         hessian: str | None = None,
-        predictor: str = "velocity",
+        predictor: str | None = None,
     ):
-        super().__init__(newton, linear_solver, hessian)
+        # The default holds the factorisation across steps (module docstring).
+        super().__init__(newton or NewtonOptions(**HOLD_ACROSS_STEPS), linear_solver, hessian)
+        if predictor is None:
+            predictor = "acceleration" if self.newton.reuse_across_solves else "velocity"
         if predictor not in PREDICTORS:
             raise ValueError(f"ImplicitEuler predictor must be one of {PREDICTORS}, got {predictor!r}")
         self.predictor = predictor
@@ -143,18 +167,24 @@ class ImplicitEuler(NewtonIntegrator):
             start = u0
         elif self.predictor == "acceleration" and last is not None:
             start = u_pred + h * (v0 - last.v_start)
-        r = self.minimize(
-            system,
-            inputs_at,
-            start,
-            scale,
-            f"implicit Euler step at t = {state.time:.6g} s (dt = {h:g} s)",
-            1.0,
-            extra,
-            factor_key=("implicit_euler", h, self.newton.hessian),
-            held=held if self.newton.reuse_across_solves else None,
-            memory=memory,
-        )
+        r = None
+        for first in (start, u_pred) if start is not u_pred else (start,):
+            r = self.minimize(
+                system,
+                inputs_at,
+                first,
+                scale,
+                f"implicit Euler step at t = {state.time:.6g} s (dt = {h:g} s)",
+                1.0,
+                extra,
+                factor_key=("implicit_euler", h, self.newton.hessian),
+                held=held if self.newton.reuse_across_solves else None,
+                memory=memory,
+            )
+            if r.ok or not _unusable_start(r):
+                break
+            # The extrapolated iterate could not be evaluated: start at x0 + h v0 instead.
+        assert r is not None
         if not r.ok:
             return state, StepReport.from_newton(r, timed() - t0)
         x1 = system.positions(r.u)

@@ -57,7 +57,7 @@ from softquad.scene.schema import load_scene
 from softquad.scene.spec import Scene
 from softquad.simulate import Checkpoint, CsvRecorder, LoopStatus, PvdRecorder, Schedule, simulate
 from softquad.simulate.budget import check_run_size
-from softquad.solvers.newton import NewtonOptions
+from softquad.solvers.newton import HOLD_ACROSS_STEPS, NewtonOptions
 from softquad.system.system import System
 
 __all__ = ["CAVITY_COLUMNS", "PROBE_COLUMNS", "RunResult", "resume_scene", "run_scene"]
@@ -233,10 +233,15 @@ def _final_numbers(outputs: _SceneOutputs, plant: FemPlant) -> dict:
 
 
 def _integrator(scene: Scene):
-    newton = NewtonOptions(rtol=scene.solve.tolerance)
-    if scene.solve.kind == "static":
-        return StaticLoadPath(scene.solve.load_steps, newton=newton)
-    return INTEGRATORS[scene.solve.integrator](newton=newton)
+    solve = scene.solve
+    newton = NewtonOptions(rtol=solve.tolerance)
+    if solve.kind == "static":
+        return StaticLoadPath(solve.load_steps, newton=newton)
+    if solve.integrator == "implicit_euler" and solve.hold_factor:
+        # The factorisation held across steps (integrators.implicit_euler), as ImplicitEuler()
+        # holds it, with the scene's tolerance.
+        newton = NewtonOptions(**{**HOLD_ACROSS_STEPS, "rtol": solve.tolerance})
+    return INTEGRATORS[solve.integrator](newton=newton)
 
 
 class _RunLog:
@@ -290,7 +295,7 @@ def run_scene(
     )
     out.mkdir(parents=True, exist_ok=True)
     clean_temporaries(out)  # what a killed earlier run into this folder left half-written
-    checkpoint = Checkpoint(out / CHECKPOINT_NAME, scene.solve.output_every if not static else 1)
+    checkpoint = Checkpoint(out / CHECKPOINT_NAME, scene.solve.checkpoint_every if not static else 1)
     resuming = resume and checkpoint.exists()
     if not resuming:
         clear_owned(out)  # no stale VTU of an earlier, longer run next to the new PVD

@@ -153,6 +153,9 @@ def run_summary(scene: Scene, built, system, estimate: RunEstimate) -> dict:
         "started_at": now(),
         "kind": scene.solve.kind,
         "integrator": scene.solve.integrator if not static else None,
+        "hold_factor": (
+            scene.solve.hold_factor if scene.solve.integrator == "implicit_euler" and not static else None
+        ),
         "controller": scene.controller.kind if scene.controller else "schedule",
         "n_steps": scene.solve.n_steps,
         "steps_completed": 0,

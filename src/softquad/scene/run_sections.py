@@ -28,7 +28,9 @@ __all__ = [
 SOLVE_KINDS = ("static", "dynamic")
 _SOLVE_COMMON = ("kind", "rayleigh_mass", "rayleigh_stiffness", "lumped_mass", "tolerance")
 _SOLVE_STATIC = ("load_steps",)
-_SOLVE_DYNAMIC = ("dt", "duration", "integrator", "output_every")
+_SOLVE_DYNAMIC = ("dt", "duration", "integrator", "output_every", "hold_factor", "checkpoint_every")
+#: The default steps between checkpoints of a dynamic scene (SolveSpec.checkpoint_every).
+CHECKPOINT_EVERY = 20
 
 
 def solve(doc: dict) -> SolveSpec:
@@ -56,7 +58,23 @@ def solve(doc: dict) -> SolveSpec:
     duration = f.positive(t, "duration", "solve", "s")
     integrator = f.choice(t, "integrator", "solve", tuple(INTEGRATORS), "implicit_euler")
     every = f.integer(t, "output_every", "solve", 1, 1)
-    return SolveSpec(kind, dt=dt, duration=duration, integrator=integrator, output_every=every, **common)
+    if "hold_factor" in t and integrator != "implicit_euler":
+        raise fail(
+            "solve.hold_factor",
+            f"applies only to integrator = 'implicit_euler', but integrator = {integrator!r} (one "
+            "linear solve per step, nothing to hold)",
+            "remove hold_factor, or set integrator = 'implicit_euler'",
+        )
+    return SolveSpec(
+        kind,
+        dt=dt,
+        duration=duration,
+        integrator=integrator,
+        output_every=every,
+        hold_factor=f.boolean(t, "hold_factor", "solve", True),
+        checkpoint_every=f.integer(t, "checkpoint_every", "solve", 1, CHECKPOINT_EVERY),
+        **common,
+    )
 
 
 #: The loosest Newton tolerance accepted: converged when |residual| <= tolerance * force scale,

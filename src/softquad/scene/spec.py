@@ -138,6 +138,13 @@ class SolveSpec:
     duration: float | None = None
     integrator: str = "implicit_euler"
     output_every: int = 1
+    # Dynamic implicit Euler: hold the factorisation across steps (integrators.implicit_euler);
+    # false: one float64 factorisation per step (NewtonOptions()).
+    hold_factor: bool = True
+    # Dynamic: steps between checkpoints. A checkpoint also makes the plant forget the held
+    # factorisation (so that a resumed run repeats the uninterrupted one bit for bit): one
+    # factorisation per checkpoint, which is why it is not written at every output step.
+    checkpoint_every: int = 20
     rayleigh_mass: float = 0.0
     rayleigh_stiffness: float = 0.0
     lumped_mass: bool = False

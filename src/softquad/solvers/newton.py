@@ -33,11 +33,11 @@ Hessian evaluation), so each iteration picks the cheapest step that still contra
           |H d + g| <= max(krylov_rtol |g|, tol / 10), a Newton step in all but round-off;
   factor: H itself is factored (and becomes the held P) when PCG needs more than
           krylov_maxiter iterations, meets non-positive curvature, or is unavailable.
-Every policy keeps the convergence test, so the converged states agree to the tolerance. By
-default the held factor lives for one solve: the first iteration of a time step factors, so a
-step is a function of its inputs only (resumed runs repeat uninterrupted ones bit for bit).
-reuse_across_solves also keeps it from step to step (results then depend on the history at the
-tolerance level): the caller vouches for the held factor with held= (ImplicitEuler does, only
+Every policy keeps the convergence test, so the converged states agree to the tolerance. In
+NewtonOptions() the held factor lives for one solve: the first iteration of a time step
+factors, so a step is a function of its inputs only. reuse_across_solves also keeps it from
+step to step (results then depend on the history at the tolerance level; ImplicitEuler()'s
+default, HOLD_ACROSS_STEPS): the caller vouches for the held factor with held= (ImplicitEuler does, only
 when a step continues its own last one; integrators.implicit_euler). With secant_pairs > 0 the
 chord steps are corrected by L-BFGS pairs of the iterates (solvers.quasi_newton), which turns
 the linear convergence of a stale factor into a faster one (solvers.factor_policy has the
@@ -89,8 +89,10 @@ class NewtonOptions:
     krylov_rtol: float = 1e-4  # PCG stops at |H d + g| <= max(krylov_rtol |g|, tol / 10)
     krylov_maxiter: int = 8  # ... or factors H when PCG needs more iterations than this
     # Start from the factor an earlier solve with the same factor_key left (across time
-    # steps). Opt-in: a step then depends on the previous step's factor, so a resumed run
-    # agrees with an uninterrupted one to the tolerance only, not to the bit.
+    # steps). Off in NewtonOptions() (ImplicitEuler() turns it on: HOLD_ACROSS_STEPS): a step
+    # then depends on the previous step's factor, so a run restarted from a saved state agrees
+    # with an uninterrupted one to the tolerance only, unless the held factor is forgotten at
+    # each checkpoint (FemPlant.restart_point, which softquad.simulate calls).
     reuse_across_solves: bool = False
     # Secant (L-BFGS) pairs that correct the chord steps of the held factor (solvers.
     # quasi_newton; SPD case only); 0 = plain chord steps.
@@ -106,9 +108,10 @@ class NewtonOptions:
 
 #: The factor held across time steps (measured with bench_step.py, policy "hold"; BENCHMARKS.md,
 #: session 8): secant-corrected chord steps with the float32 factor carried along the node
-#: rotations, a refactorisation when one contracts |g| by less than 0.7, no PCG. Use with
-#: ImplicitEuler(predictor="acceleration"). On the paper arm, 20 steps: 196 ms per step without
-#: the rotation and in float64 (contraction 0.5), 113 with both, 95 with the compact mass.
+#: rotations, a refactorisation when one contracts |g| by less than 0.7, no PCG. The default
+#: of ImplicitEuler() (newton=None), with its "acceleration" predictor. On the paper arm, 20
+#: steps: 196 ms per step without the rotation and in float64 (contraction 0.5), 113 with
+#: both, 95 with the compact mass.
 HOLD_ACROSS_STEPS: dict[str, Any] = {
     "reuse_across_solves": True,
     "secant_pairs": 8,
