@@ -20,7 +20,7 @@ from softquad.viz import (
     render_arm,
     render_arm_views,
 )
-from softquad.viz.vtk_export import PvdWriter, read_pvd, write_surface_vtu
+from softquad.viz.vtk_export import ZLIB_LEVEL, PvdWriter, read_pvd, write_surface_vtu, write_vtu
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -203,6 +203,29 @@ def test_tetra10_and_surface_vtu(tmp_path):
     np.testing.assert_array_equal(s.cells[0].data, tri6)
     write_surface_vtu(tmp_path / "s3.vtu", pts, tri6[:, :3])
     assert meshio.read(tmp_path / "s3.vtu").cells[0].type == "triangle"
+
+
+def test_vtu_blocks_are_zlib_level_1_and_read_back_exactly(tmp_path):
+    """VTU files compress at vtk_export.ZLIB_LEVEL (meshio itself uses zlib's default 6, three
+    times slower): the data read back is the data written, the file differs from meshio's own,
+    and meshio's module is left as it was."""
+    import zlib
+
+    import meshio.vtu._vtu as meshio_vtu
+
+    rng = np.random.default_rng(0)
+    pts = rng.random((2000, 3))
+    tets = rng.integers(0, 2000, (6000, 4))
+    u = rng.random((2000, 3))
+    write_vtu(tmp_path / "fast.vtu", pts, tets, {"displacement_m": u})
+    assert meshio_vtu.zlib is zlib
+    m = meshio.read(tmp_path / "fast.vtu")
+    np.testing.assert_array_equal(m.points, pts)
+    np.testing.assert_array_equal(m.cells[0].data, tets)
+    np.testing.assert_array_equal(m.point_data["displacement_m"], u)
+    meshio.write(tmp_path / "meshio.vtu", m, file_format="vtu")
+    assert (tmp_path / "fast.vtu").read_bytes() != (tmp_path / "meshio.vtu").read_bytes()
+    assert ZLIB_LEVEL == 1
 
 
 # ----------------------------------------------------------------------------- boundary

@@ -78,7 +78,11 @@ def mkl_library() -> ctypes.CDLL:
     if "lib" not in _mkl_state:
         import pypardiso
 
-        _mkl_state["lib"] = pypardiso.PyPardisoSolver().libmkl
+        # The solver pypardiso makes at import (pypardiso.ps): a new PyPardisoSolver would
+        # search sys.prefix for mkl_rt again (glob, 0.5 s per process here).
+        made = getattr(pypardiso, "ps", None)
+        lib = getattr(made, "libmkl", None)
+        _mkl_state["lib"] = lib if lib is not None else pypardiso.PyPardisoSolver().libmkl
     return _mkl_state["lib"]
 
 

@@ -16,13 +16,16 @@ so the output folder can be moved. All lengths are in metres, pressures in pasca
 
 from __future__ import annotations
 
+import contextlib
 import re
 import xml.etree.ElementTree as ET
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from xml.sax.saxutils import escape
 
 import meshio
+import meshio.vtu._vtu as meshio_vtu
 import numpy as np
 
 from softquad.atomic import atomic_path
@@ -106,11 +109,41 @@ def _field_data_xml(field_data: Mapping[str, np.ndarray]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: zlib level of the VTU blocks. meshio compresses at zlib's default (6), which on the 27.7k-tet
+#: block of benchmarks/bench_block.py took 60 ms per file against 21 ms at level 1, for a file
+#: 1.7 % larger (ad hoc, 2026-12-17): at one VTU per step that was 40 % of a step.
+ZLIB_LEVEL = 1
+
+
+class _Zlib:
+    """The zlib module as meshio's VTU writer uses it (compress), at ZLIB_LEVEL."""
+
+    @staticmethod
+    def compress(data: bytes) -> bytes:
+        return zlib.compress(data, ZLIB_LEVEL)
+
+
+@contextlib.contextmanager
+def _fast_zlib():
+    """meshio's VTU writer looks zlib up in its module at each call (meshio 5.x,
+    meshio/vtu/_vtu.py) and has no level argument: point it at _Zlib while one file is written.
+    Where the module has no zlib (another meshio layout), nothing changes."""
+    if getattr(meshio_vtu, "zlib", None) is not zlib:
+        yield
+        return
+    meshio_vtu.zlib = _Zlib  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        meshio_vtu.zlib = zlib
+
+
 def _atomic_meshio_write(path: Path, mesh: meshio.Mesh, field_data=None) -> None:
     """meshio (5.x) does not write VTU field data, so a <FieldData> block (ascii, Float64) is
     inserted into the grid element afterwards; meshio.read and ParaView both read it back."""
     with atomic_path(path) as tmp:
-        meshio.write(tmp, mesh, file_format="vtu")
+        with _fast_zlib():
+            meshio.write(tmp, mesh, file_format="vtu")
         if field_data:
             text = tmp.read_text(encoding="utf-8")
             tag = "<UnstructuredGrid>"
