@@ -124,3 +124,23 @@ def test_embedded_tie_between_coarse_and_fine(order):
     expected = tet_values(left.points, left.tets, u_left, right.points[slaves])
     scale = np.abs(u).max()
     np.testing.assert_allclose(u[off + slaves], expected, rtol=0, atol=1e-12 * scale)
+
+
+def test_restrict_is_the_transpose_product_bit_for_bit():
+    """DofMap.restrict uses T^T made once (a CSR matrix) instead of a transposed view per call:
+    on an embedded tie (slave rows with several weighted masters, so sums of several terms per
+    reduced DOF) the reduced vectors are the view's bit for bit."""
+    left = box_mesh((L / 2, B, H), (4, 2, 2))
+    right = box_mesh((L / 2, B, H), (3, 2, 2), origin=(L / 2, 0.0, 0.0))
+    model = Model(
+        bodies=(Body("left", left, material()), Body("right", right, material())),
+        fixed=(Fixed("left", left.node_sets["x_min"]),),
+        ties=(Tie("right", right.node_sets["x_min"], "left", kind="embedded"),),
+        gravity=GRAVITY,
+    )
+    dofmap = System(model).dofmap
+    assert (np.diff(dofmap.T.indptr) > 1).any()  # slaves with several masters
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        g = rng.standard_normal(dofmap.n_full) * 10.0 ** rng.integers(-8, 8, dofmap.n_full)
+        assert np.array_equal(dofmap.restrict(g), dofmap.T.T @ g)

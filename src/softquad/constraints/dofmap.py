@@ -14,6 +14,7 @@ point (SOFA's BilateralLagrangianConstraint) or a penalty.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -46,7 +47,16 @@ class DofMap:
         return u
 
     def restrict(self, g_full: np.ndarray) -> np.ndarray:
-        return self.T.T @ g_full
+        return self.T_transposed @ g_full
+
+    @cached_property
+    def T_transposed(self) -> sp.csr_matrix:
+        """T^T as CSR, made once: `T.T @ g` built a transposed view at every call (0.1 ms, nine
+        times per coarse-arm step). Its rows sum in the same (ascending full-DOF) order as the
+        view's column-wise product, so the reduced vectors keep their bits."""
+        Tt = self.T.T.tocsr()
+        Tt.sort_indices()
+        return Tt
 
     def reduce_displacement(self, u_full: np.ndarray) -> np.ndarray:
         """The reduced unknowns of a full displacement (its free independent DOFs)."""
