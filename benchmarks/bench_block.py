@@ -3,6 +3,7 @@
     python benchmarks/bench_block.py                      # 27k tets, both policies, 20 steps
     python benchmarks/bench_block.py --mesh-size 0.004 --steps 10   # a quick run (about 2.7k tets)
     python benchmarks/bench_block.py --policy held        # ImplicitEuler() only
+    python benchmarks/bench_block.py --cli --workdir /tmp/block   # `softquad solve`, the same block
 
 The problem: the examples/cantilever_cavity geometry in metres (a 100 x 20 x 20 mm silicone
 block clamped at x = 0, with a closed 70 x 10 x 6 mm cavity above its mid-plane), linear tets
@@ -17,6 +18,10 @@ compilation, PARDISO's analysis):
             (solvers.newton.HOLD_ACROSS_STEPS, acceleration predictor);
   per-step: ImplicitEuler(newton=NewtonOptions()), one float64 factorisation per step (the
             default before session 9).
+With --cli the same problem runs as a scene file through `softquad solve` (a VTU and CSV rows
+every step, as the scene default writes them), a 5-step and a 30-step run per policy
+(`[solve] hold_factor = true | false`); the figure is the slope of the process wall time, so
+start-up and set-up cancel.
 Printed: one JSON line per policy (wall and CPU ms per step, Newton iterations and
 factorisations per step, the tip displacement), then the largest difference of the final
 node positions between the policies relative to the largest displacement (the two solve the
@@ -102,14 +107,87 @@ def run_policy(policy: str, mesh_size_m: float, steps: int) -> tuple[dict, np.nd
     )
 
 
+SCENE = """
+[mesh]
+file = "block.msh"
+unit = "m"
+element = "tet4"
+
+[[material]]
+region = "*"
+law = "stable_neo_hookean"
+mu = {mu}
+lambda = {lam}
+density = {density}
+
+[[fixed]]
+group = "x_min"
+
+[gravity]
+acceleration = [0.0, 0.0, -9.81]
+
+[[pressure]]
+surface = "cavity"
+times = [0.0, 0.5]
+values = [0.0, 2.0e4]
+
+[solve]
+kind = "dynamic"
+dt = {dt}
+duration = {duration}
+hold_factor = {hold}
+"""
+
+
+def run_cli(mesh_size_m: float, workdir: str) -> None:
+    """`softquad solve` on the block: the slope between a 5-step and a 30-step run."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from softquad.mesh.writers import write_mesh
+
+    work = Path(workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    _, mesh = build_system(mesh_size_m)
+    write_mesh(work / "block.msh", mesh, unit="m")
+    for hold in ("true", "false"):
+        wall = {}
+        for steps in (5, 30):
+            scene = work / f"block_{hold}_{steps}.toml"
+            text = SCENE.format(
+                mu=MU_PA, lam=LAMBDA_PA, density=DENSITY, dt=DT_S, duration=steps * DT_S, hold=hold
+            )
+            scene.write_text(text)
+            t = time.perf_counter()
+            out = work / scene.stem
+            cmd = [sys.executable, "-m", "softquad", "solve", str(scene), "--out", str(out), "-q"]
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            wall[steps] = time.perf_counter() - t
+        row = {
+            "cli": "softquad solve",
+            "hold_factor": hold == "true",
+            "tets": int(mesh.n_tets),
+            "wall_s_5_steps": wall[5],
+            "wall_s_30_steps": wall[30],
+            "ms_per_step": 1e3 * (wall[30] - wall[5]) / 25,
+        }
+        print(json.dumps(row), flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--mesh-size", type=float, default=0.00186, help="gmsh element size (m)")
     ap.add_argument("--steps", type=int, default=20, help="timed steps (after one untimed)")
     ap.add_argument("--policy", choices=("held", "per-step", "both"), default="both")
+    ap.add_argument("--cli", action="store_true", help="time `softquad solve` on the block instead")
+    ap.add_argument("--workdir", default="bench_block_runs", help="with --cli: mesh, scenes, outputs")
     args = ap.parse_args()
     when = time.strftime("%Y-%m-%d %H:%M")
     print(f"# {platform.machine()} {platform.processor()}, Python {platform.python_version()}, {when}")
+    if args.cli:
+        run_cli(args.mesh_size, args.workdir)
+        return
     finals = {}
     policies = ("held", "per-step") if args.policy == "both" else (args.policy,)
     for policy in policies:
