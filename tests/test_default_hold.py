@@ -18,12 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_reliability_solve import _beam
 from test_speed3_hold import SNH, block_model, pressure, relative_difference, run
 
 from softquad.integrators import ImplicitEuler, SofaEuler
 from softquad.materials import NeoHookean
-from softquad.mesh.generate import box_mesh
-from softquad.mesh.io import write_mesh
 from softquad.model.model import MaterialAssignment
 from softquad.model.state import State
 from softquad.scene import load_scene, run_scene
@@ -93,41 +92,13 @@ def test_an_extrapolated_start_that_cannot_be_evaluated_falls_back_to_the_veloci
 
 # ----------------------------------------------------------------------------- scenes
 def _scene(folder: Path, solve_extra: str = "", integrator: str = "implicit_euler") -> Path:
-    """A 100 x 10 x 10 mm Neo-Hookean beam, clamped at x = 0, under gravity, 30 steps of 5 ms."""
-    write_mesh(folder / "beam.msh", box_mesh((0.1, 0.01, 0.01), (10, 1, 1)), unit="mm")
-    text = f"""
-[mesh]
-file = "beam.msh"
-unit = "mm"
-
-[[material]]
-region = "*"
-law = "neo_hookean"
-mu = 1.0e5
-lambda = 4.0e5
-density = 1080.0
-
-[[fixed]]
-group = "x_min"
-
-[gravity]
-acceleration = [0.0, 0.0, -9.81]
-
-[solve]
-kind = "dynamic"
-dt = 0.005
-duration = 0.15
-integrator = "{integrator}"
-output_every = 5
-{solve_extra}
-
-[[probe]]
-name = "tip"
-point = [100.0, 5.0, 5.0]
-"""
-    path = folder / "scene.toml"
-    path.write_text(text)
-    return path
+    """test_reliability_solve's Neo-Hookean beam (100 x 10 x 10 mm, clamped at x = 0, gravity),
+    30 steps of 5 ms."""
+    solve = (
+        f'kind = "dynamic"\ndt = 0.005\nduration = 0.15\nintegrator = "{integrator}"\n'
+        f"output_every = 5\n{solve_extra}"
+    )
+    return _beam(folder, solve)
 
 
 def test_scene_keys_pick_the_factor_policy(tmp_path):
