@@ -5,14 +5,14 @@ Stationarity gives M (v1 - v0)/h = f(x1) - C v1: backward Euler, solved to toler
 taken at the end of the step (the control given is the one at t + h).
 
 Across steps (issue 11). ImplicitEuler() holds the factorisation from step to step by default
-(newton=None means NewtonOptions(**HOLD_ACROSS_STEPS), solvers.newton): on a 25.6k-tet block
-with a cavity (benchmarks/bench_block.py) a step took 70 ms against 226 ms with NewtonOptions(),
-one factorisation per step. Pass newton=NewtonOptions() for the per-step policy, under which a
-step is a function of its inputs alone. With the held factor a step depends on the steps before
-it at the Newton tolerance: the same run repeats bit for bit, and a run resumed from a
-checkpoint repeats the uninterrupted one bit for bit only where the loop makes the plant forget
-what it held at each checkpoint (softquad.simulate calls FemPlant.restart_point, which calls
-forget()). The parts:
+(newton=None means NewtonOptions(**HOLD_ACROSS_STEPS), solvers.newton): on a 27.6k-tet block
+with a cavity (benchmarks/bench_block.py, BENCHMARKS.md session 9) a step took 71-78 ms against
+251-292 ms with NewtonOptions(), one factorisation per step. Pass newton=NewtonOptions() for
+the per-step policy, under which a step is a function of its inputs alone. With the held
+factor a step depends on the steps before it at the Newton tolerance: the same run repeats bit
+for bit, and a run resumed from a checkpoint repeats the uninterrupted one bit for bit only
+where the loop makes the plant forget what it held at each checkpoint (softquad.simulate calls
+FemPlant.restart_point, which calls forget()). The parts:
   NewtonOptions.reuse_across_solves: the factorisation (and the secant pairs) the previous step
       left is the chord matrix / PCG preconditioner of this one. It is reused only when this
       step continues from the very State object the integrator returned last, on the same
@@ -168,7 +168,9 @@ class ImplicitEuler(NewtonIntegrator):
         elif self.predictor == "acceleration" and last is not None:
             start = u_pred + h * (v0 - last.v_start)
         r = None
-        for first in (start, u_pred) if start is not u_pred else (start,):
+        # The extrapolated start, and x0 + h v0 where the extrapolated one cannot be evaluated.
+        starts = [start] if start is u_pred else [start, u_pred]
+        for first in starts:
             r = self.minimize(
                 system,
                 inputs_at,
@@ -183,7 +185,6 @@ class ImplicitEuler(NewtonIntegrator):
             )
             if r.ok or not _unusable_start(r):
                 break
-            # The extrapolated iterate could not be evaluated: start at x0 + h v0 instead.
         assert r is not None
         if not r.ok:
             return state, StepReport.from_newton(r, timed() - t0)
