@@ -205,6 +205,36 @@ def test_tetra10_and_surface_vtu(tmp_path):
     assert meshio.read(tmp_path / "s3.vtu").cells[0].type == "triangle"
 
 
+def test_background_writer_leaves_the_same_bytes_and_owns_its_arguments(tmp_path):
+    """BackgroundPvdWriter (simulate.recorders): the same files, byte for byte, as the writer
+    called directly; an array changed by the caller after the call does not reach the file; a
+    failed write raises at sync() in the caller's thread with the writer's own message."""
+    from softquad.simulate.recorders import BackgroundPvdWriter
+
+    pts, tets = _box_mesh(2, 1, 1)
+    _write_steps(
+        PvdWriter(tmp_path / "direct", basename="arm", rest_points_m=pts), pts, tets, [0.0, 0.1, 0.2]
+    )
+    background = BackgroundPvdWriter(PvdWriter(tmp_path / "queued", basename="arm", rest_points_m=pts))
+    _write_steps(background, pts, tets, [0.0, 0.1, 0.2])
+    x = pts + 1.0
+    background.write(0.3, x, tets)
+    x[:] = -7.0  # the caller reuses its buffer at once
+    background.close()
+    assert meshio.read(tmp_path / "queued" / "arm_00003.vtu").points.max() == pytest.approx(pts.max() + 1.0)
+    for name in ("arm.pvd", "arm_00000.vtu", "arm_00001.vtu", "arm_00002.vtu"):
+        assert (tmp_path / "queued" / name).read_bytes() != b""
+        if name != "arm.pvd":
+            assert (tmp_path / "queued" / name).read_bytes() == (tmp_path / "direct" / name).read_bytes()
+    failing = BackgroundPvdWriter(PvdWriter(tmp_path / "bad", basename="arm", rest_points_m=pts))
+    failing.write(0.0, pts, tets)
+    failing.write(0.0, pts, tets)  # the same time again: PvdWriter refuses it, in the thread
+    with pytest.raises(ValueError, match="times must increase"):
+        failing.sync()
+    assert failing.times.tolist() == [0.0]  # attributes are the wrapped writer's, after a sync
+    failing.close()
+
+
 def test_vtu_blocks_are_zlib_level_1_and_read_back_exactly(tmp_path):
     """VTU files compress at vtk_export.ZLIB_LEVEL (meshio itself uses zlib's default 6, three
     times slower): the data read back is the data written, the file differs from meshio's own,

@@ -117,6 +117,7 @@ class _SceneOutputs:
                 initial,
                 True,
                 system.rest_positions,
+                background=True,  # compressed while the next step computes (simulate.recorders)
             ),
         ]
         if self.cavity_names:
@@ -141,6 +142,7 @@ class _SceneOutputs:
                     initial,
                     True,
                     mapping.apply(system.rest_positions),
+                    background=True,
                 )
             )
 

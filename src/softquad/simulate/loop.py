@@ -16,6 +16,7 @@ a failed step ends the run with status "failed" and its message, Ctrl-C with "in
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -119,6 +120,14 @@ class Trajectory:
         }
 
 
+def _sync(recorders) -> None:
+    """Wait for the files that recorders write in the background (PvdRecorder(background=True))."""
+    for r in recorders:
+        sync = getattr(r, "sync", None)
+        if sync is not None:
+            sync()
+
+
 def simulate(
     plant: Plant,
     controller,
@@ -169,6 +178,7 @@ def simulate(
             traj.steps = k + 1
             stopped = stop is not None and stop(rec)
             if checkpoint is not None and (checkpoint.due(k + 1) or stopped or rec.last):
+                _sync(recorders)  # the files it covers are on disk before the checkpoint
                 checkpoint.save(k + 1, plant, controller, stop)
                 restart = getattr(plant, "restart_point", None)
                 if restart is not None:  # go on as a run resumed from here would (bit for bit)
@@ -184,6 +194,12 @@ def simulate(
         traj.status, traj.final_observation = LoopStatus.INTERRUPTED, rec.observation
         for r in recorders:
             r.finish(rec, LoopStatus.INTERRUPTED)
+        raise
+    except BaseException:
+        # Another error ends the run: the files already handed to a writer thread are still
+        # written, so that what is on disk is what a synchronous writer would have left.
+        with contextlib.suppress(Exception):
+            _sync(recorders)
         raise
     traj.status, traj.final_observation = status, rec.observation
     if traj.times[-1] != rec.time_s:

@@ -4,12 +4,19 @@ CsvRecorder appends one flushed row per recorded step (columns and a row functio
 experiment or scene). PvdRecorder writes a VTU per recorded step and keeps the PVD index valid.
 On resume both drop what was written after the checkpoint's time, so the resumed files equal
 the uninterrupted ones.
+
+PvdRecorder(background=True) hands each file to one writer thread (BackgroundPvdWriter), so
+that the next step computes while the file is compressed (zlib releases the GIL): a VTU of the
+27.6k-tet block takes 21-28 ms to write, a quarter of its step (BENCHMARKS.md, session 9). The
+files are the same bytes, in the same order. The loop calls sync() before each checkpoint and
+on every exit (softquad.simulate.loop), so a checkpoint never precedes the files it covers.
 """
 
 from __future__ import annotations
 
 import csv
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -17,7 +24,7 @@ import numpy as np
 
 from softquad.simulate.loop import LoopStatus, StepRecord
 
-__all__ = ["CsvRecorder", "PvdRecorder", "read_csv"]
+__all__ = ["BackgroundPvdWriter", "CsvRecorder", "PvdRecorder", "read_csv"]
 
 
 def _fmt(v) -> str:
@@ -110,8 +117,67 @@ class CsvRecorder:
             self._file = None
 
 
+def _owned(value):
+    """A copy of the arrays in a write call's arguments (the caller may reuse its buffers)."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, Mapping):
+        return {k: _owned(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_owned(v) for v in value)
+    return value
+
+
+class BackgroundPvdWriter:
+    """A softquad.viz.vtk_export.PvdWriter whose write / write_surface calls run, in order, on one
+    worker thread. The arguments are copied when the call is queued. sync() waits for the queued
+    files and raises the first error a write met; any other attribute (times, entries,
+    truncate_after, ...) syncs first and is the wrapped writer's."""
+
+    def __init__(self, writer):
+        self._writer = writer
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="softquad-pvd")
+        self._pending: list[Future] = []
+
+    def write(self, *args, **kwargs) -> None:
+        self._submit(self._writer.write, args, kwargs)
+
+    def write_surface(self, *args, **kwargs) -> None:
+        self._submit(self._writer.write_surface, args, kwargs)
+
+    def _submit(self, fn, args, kwargs) -> None:
+        self._raise_failed()
+        self._pending.append(self._pool.submit(fn, *_owned(list(args)), **_owned(kwargs)))
+
+    def _raise_failed(self) -> None:
+        done = [f for f in self._pending if f.done()]
+        self._pending = [f for f in self._pending if not f.done()]
+        for f in done:
+            f.result()  # re-raises a failed write here, in the loop's thread
+
+    def sync(self) -> None:
+        # The one worker runs the calls in order, so an empty call queued now finishes after
+        # every write queued before it, those queued by a call that a signal interrupted
+        # included. Interrupted here (Ctrl-C, SIGTERM), the next sync() waits again.
+        self._pool.submit(lambda: None).result()
+        self._raise_failed()
+
+    def close(self) -> None:
+        try:
+            self.sync()
+        finally:
+            self._pool.shutdown(wait=True)
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        self.sync()
+        return getattr(self._writer, name)
+
+
 class PvdRecorder:
-    """write(record, writer) puts one step into a softquad.viz.vtk_export.PvdWriter."""
+    """write(record, writer) puts one step into a softquad.viz.vtk_export.PvdWriter.
+    background=True: the files are written by a worker thread (module docstring)."""
 
     def __init__(
         self,
@@ -122,6 +188,7 @@ class PvdRecorder:
         record_initial: bool = True,
         record_final: bool = True,
         rest_points_m: np.ndarray | None = None,
+        background: bool = False,
     ):
         self.directory = Path(directory)
         self.basename = basename
@@ -130,6 +197,7 @@ class PvdRecorder:
         self.record_initial = record_initial
         self.record_final = record_final
         self.rest_points_m = rest_points_m
+        self.background = background
         self.writer: Any = None
 
     def start(self, record: StepRecord, resumed: bool) -> None:
@@ -139,17 +207,27 @@ class PvdRecorder:
         self.writer = PvdWriter(self.directory, self.basename, resume=resumed, **kw)
         if resumed:
             self.writer.truncate_after(record.time_s)
-        elif self.record_initial:
+        if self.background:
+            self.writer = BackgroundPvdWriter(self.writer)
+        if not resumed and self.record_initial:
             self.write(record, self.writer)
 
     def record(self, record: StepRecord) -> None:
         if record.k % self.every == 0:
             self.write(record, self.writer)
 
+    def sync(self) -> None:
+        """Wait for the files handed to the writer thread (background=True; else a no-op)."""
+        if isinstance(self.writer, BackgroundPvdWriter):
+            self.writer.sync()
+
     def finish(self, record: StepRecord, status: LoopStatus) -> None:
         times = self.writer.times
         if self.record_final and (len(times) == 0 or record.time_s > times[-1]):
             self.write(record, self.writer)  # always keep the final state
+        if isinstance(self.writer, BackgroundPvdWriter):
+            self.writer.close()
+            self.writer = self.writer._writer
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
