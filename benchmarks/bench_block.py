@@ -103,7 +103,7 @@ def run_policy(policy: str, mesh_size_m: float, steps: int) -> tuple[dict, np.nd
             "tip_uz_mm": 1e3 * float(u[tip, 2].mean()),
             "load_average": os.getloadavg()[0],
         },
-        state.positions,
+        u,
     )
 
 
@@ -193,9 +193,8 @@ def main() -> None:
     for policy in policies:
         row, finals[policy] = run_policy(policy, args.mesh_size, args.steps)
         print(json.dumps(row), flush=True)
-    if len(finals) == 2:
-        system, _ = build_system(args.mesh_size)
-        scale = np.abs(finals["per-step"] - system.rest_positions).max()
+    if len(finals) == 2:  # final displacements
+        scale = np.abs(finals["per-step"]).max()
         diff = np.abs(finals["held"] - finals["per-step"]).max()
         print(json.dumps({"final_positions_max_difference_relative": float(diff / scale)}))
 

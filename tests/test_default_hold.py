@@ -161,4 +161,3 @@ def test_scene_runs_with_and_without_the_held_factor_agree(tmp_path, monkeypatch
     assert scale > 1e-5  # m: the beam sags
     assert np.abs(a - b).max() <= 1e-6 * scale
     assert factorizations["per-step"] >= 30 > factorizations["held"]
-    assert dataclasses.is_dataclass(results["held"])

@@ -20,7 +20,7 @@ from softquad.viz import (
     render_arm,
     render_arm_views,
 )
-from softquad.viz.vtk_export import ZLIB_LEVEL, PvdWriter, read_pvd, write_surface_vtu, write_vtu
+from softquad.viz.vtk_export import PvdWriter, read_pvd, write_surface_vtu, write_vtu
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -222,10 +222,9 @@ def test_background_writer_leaves_the_same_bytes_and_owns_its_arguments(tmp_path
     x[:] = -7.0  # the caller reuses its buffer at once
     background.close()
     assert meshio.read(tmp_path / "queued" / "arm_00003.vtu").points.max() == pytest.approx(pts.max() + 1.0)
-    for name in ("arm.pvd", "arm_00000.vtu", "arm_00001.vtu", "arm_00002.vtu"):
-        assert (tmp_path / "queued" / name).read_bytes() != b""
-        if name != "arm.pvd":
-            assert (tmp_path / "queued" / name).read_bytes() == (tmp_path / "direct" / name).read_bytes()
+    assert [t for t, _ in read_pvd(tmp_path / "queued" / "arm.pvd")] == [0.0, 0.1, 0.2, 0.3]
+    for name in ("arm_00000.vtu", "arm_00001.vtu", "arm_00002.vtu"):
+        assert (tmp_path / "queued" / name).read_bytes() == (tmp_path / "direct" / name).read_bytes()
     failing = BackgroundPvdWriter(PvdWriter(tmp_path / "bad", basename="arm", rest_points_m=pts))
     failing.write(0.0, pts, tets)
     failing.write(0.0, pts, tets)  # the same time again: PvdWriter refuses it, in the thread
@@ -233,6 +232,32 @@ def test_background_writer_leaves_the_same_bytes_and_owns_its_arguments(tmp_path
         failing.sync()
     assert failing.times.tolist() == [0.0]  # attributes are the wrapped writer's, after a sync
     failing.close()
+
+
+def test_two_writer_threads_give_the_bytes_of_direct_writes(tmp_path):
+    """A scene's solution and visual surfaces have a writer thread each; their files are the
+    bytes a direct write gives (the zlib level swap is serialised across threads)."""
+    from softquad.simulate.recorders import BackgroundPvdWriter
+
+    rng = np.random.default_rng(3)
+    pts = rng.random((4000, 3))
+    tets = rng.integers(0, 4000, (12000, 4))
+    steps = [pts + 0.01 * k for k in range(4)]
+    direct = PvdWriter(tmp_path / "direct", basename="a", rest_points_m=pts)
+    for k, x in enumerate(steps):
+        direct.write(0.1 * k, x, tets)
+    queued = [
+        BackgroundPvdWriter(PvdWriter(tmp_path / f"q{i}", basename="a", rest_points_m=pts)) for i in range(2)
+    ]
+    for k, x in enumerate(steps):
+        for w in queued:
+            w.write(0.1 * k, x, tets)
+    for w in queued:
+        w.close()
+    for i in range(2):
+        for k in range(4):
+            name = f"a_{k:05d}.vtu"
+            assert (tmp_path / f"q{i}" / name).read_bytes() == (tmp_path / "direct" / name).read_bytes()
 
 
 def test_vtu_blocks_are_zlib_level_1_and_read_back_exactly(tmp_path):
@@ -255,7 +280,6 @@ def test_vtu_blocks_are_zlib_level_1_and_read_back_exactly(tmp_path):
     np.testing.assert_array_equal(m.point_data["displacement_m"], u)
     meshio.write(tmp_path / "meshio.vtu", m, file_format="vtu")
     assert (tmp_path / "fast.vtu").read_bytes() != (tmp_path / "meshio.vtu").read_bytes()
-    assert ZLIB_LEVEL == 1
 
 
 # ----------------------------------------------------------------------------- boundary

@@ -50,16 +50,12 @@ def build_arm_plant(config: ExperimentConfig, show_progress: bool = True) -> Fem
         from softquad.plants.rom import RomArmPlant
 
         return RomArmPlant(scene, rom_folder(config, show_progress))
-    hold = config.holds_factor
     policy: dict[str, Any] = {
-        **(HOLD_ACROSS_STEPS if hold else {}),
+        **(HOLD_ACROSS_STEPS if config.holds_factor else {}),
         "factor_precision": config.factor_precision,
     }
-    integrator = ImplicitEuler(
-        newton=NewtonOptions(**policy),
-        linear_solver=config.linear_solver,
-        predictor="acceleration" if hold else "velocity",
-    )
+    # The predictor follows the options: "acceleration" when they hold the factor.
+    integrator = ImplicitEuler(newton=NewtonOptions(**policy), linear_solver=config.linear_solver)
     return FemArmPlant(scene, integrator=integrator, linear_solver=config.linear_solver)
 
 

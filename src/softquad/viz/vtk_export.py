@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import re
+import threading
 import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Mapping
@@ -115,6 +116,9 @@ def _field_data_xml(field_data: Mapping[str, np.ndarray]) -> str:
 ZLIB_LEVEL = 1
 
 
+_ZLIB_SWAP = threading.Lock()
+
+
 class _Zlib:
     """The zlib module as meshio's VTU writer uses it (compress), at ZLIB_LEVEL."""
 
@@ -127,15 +131,19 @@ class _Zlib:
 def _fast_zlib():
     """meshio's VTU writer looks zlib up in its module at each call (meshio 5.x,
     meshio/vtu/_vtu.py) and has no level argument: point it at _Zlib while one file is written.
-    Where the module has no zlib (another meshio layout), nothing changes."""
-    if getattr(meshio_vtu, "zlib", None) is not zlib:
-        yield
-        return
-    meshio_vtu.zlib = _Zlib  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        meshio_vtu.zlib = zlib
+    The lock serialises the writes of several threads (a scene's solution and visual surfaces
+    each have a writer thread, simulate.recorders), which would otherwise restore zlib under
+    each other and give timing-dependent bytes. Where the module has no zlib (another meshio
+    layout), nothing changes."""
+    with _ZLIB_SWAP:
+        if meshio_vtu.__dict__.get("zlib") is not zlib:
+            yield
+            return
+        meshio_vtu.zlib = _Zlib  # type: ignore[assignment]
+        try:
+            yield
+        finally:
+            meshio_vtu.zlib = zlib
 
 
 def _atomic_meshio_write(path: Path, mesh: meshio.Mesh, field_data=None) -> None:
